@@ -1,0 +1,87 @@
+"""The PD law (Eq. 16), the mixer (Eq. 17) and Table 3's gain presets. Pure torch."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from quadrl.dynamics.params import ParamValue
+
+
+@dataclass(frozen=True)
+class PDGains:
+    """Per-axis PD gains in throttle units per rad and per rad/s.
+
+    Sign convention (``docs/deviations.md``): ``tau = k_p * e + k_d * rate`` with Table 3's
+    negative values, which is a stabilising negative feedback. Eq. (16) as printed
+    (``tau = -k_p e - k_d rate``) with those values is positive feedback and diverges.
+
+    Attributes:
+        k_p: ``(k_p_phi, k_p_theta, k_p_psi)``.
+        k_d: ``(k_d_phi, k_d_theta, k_d_psi)``.
+    """
+
+    k_p: tuple[float, float, float]
+    k_d: tuple[float, float, float]
+
+    def __post_init__(self) -> None:
+        for name in ("k_p", "k_d"):
+            value = tuple(getattr(self, name))
+            if len(value) != 3:
+                raise ValueError(f"PDGains.{name} needs 3 values (roll, pitch, yaw), got {value!r}")
+            if not all(isinstance(v, int | float) and math.isfinite(v) for v in value):
+                raise ValueError(f"PDGains.{name} must be finite numbers, got {value!r}")
+            object.__setattr__(self, name, tuple(float(v) for v in value))
+
+
+PRESETS: dict[str, PDGains] = {
+    # Table 3 of the paper, (K_P1..3, K_D1..3).
+    "param_i": PDGains(k_p=(-2.0, -2.0, -3.0), k_d=(0.0, 0.0, 0.0)),
+    "param_ii": PDGains(k_p=(-2.0, -2.0, -3.0), k_d=(-0.2, -0.2, -0.3)),
+    "param_iii": PDGains(k_p=(-2.0, -2.0, -3.0), k_d=(-0.25, -0.25, -0.35)),
+}
+
+
+def get_preset(name: str) -> PDGains:
+    """Table 3 gains by name (``param_i``, ``param_ii``, ``param_iii``)."""
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise ValueError(f"unknown PD preset {name!r}; expected one of {sorted(PRESETS)}") from None
+
+
+def mix(tau: Tensor, total_lift: ParamValue) -> Tensor:
+    """Eq. (17): per-axis torque commands ``(*B, 3)`` to rotor throttles ``(*B, 4)``.
+
+    With ``a = mix(tau, T)``: ``a4 - a2 = tau_phi``, ``a3 - a1 = tau_theta``,
+    ``a1 - a2 + a3 - a4 = tau_psi`` and ``sum(a) = T``. Not clipped.
+    """
+    t_phi, t_theta, t_psi = tau.unbind(-1)
+    lift = total_lift if not isinstance(total_lift, Tensor) else total_lift.to(tau)
+    a1 = lift + t_psi - 2.0 * t_theta
+    a2 = lift - t_psi - 2.0 * t_phi
+    a3 = lift + t_psi + 2.0 * t_theta
+    a4 = lift - t_psi + 2.0 * t_phi
+    return 0.25 * torch.stack((a1, a2, a3, a4), dim=-1)
+
+
+def pd_torque(error: Tensor, rates: Tensor, gains: PDGains) -> Tensor:
+    """Eq. (16) with the sign convention of :class:`PDGains`: ``(*B, 3)`` torque commands.
+
+    Args:
+        error: ``(*B, 3)`` attitude minus desired attitude (rad).
+        rates: ``(*B, 3)`` angular rates (rad/s).
+    """
+    k_p = torch.tensor(gains.k_p, device=error.device, dtype=error.dtype)
+    k_d = torch.tensor(gains.k_d, device=error.device, dtype=error.dtype)
+    return k_p * error + k_d * rates  # Eq. 16 (sign: docs/deviations.md)
+
+
+def pd_throttle(
+    error: Tensor, rates: Tensor, gains: PDGains, total_lift: ParamValue
+) -> Tensor:
+    """``k(s)`` of Eqs. (16)-(17): unclipped rotor throttles ``(*B, 4)``."""
+    return mix(pd_torque(error, rates, gains), total_lift)

@@ -1,0 +1,41 @@
+"""The PD law of Eqs. (16)-(17) as a stand-alone baseline policy."""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+
+from quadrl import keys
+from quadrl.controllers.laws import PDGains, get_preset, pd_throttle
+from quadrl.dynamics.params import ParamValue
+
+
+class PDController(TensorDictModuleBase):
+    """PD attitude controller with the interface of a trained actor on the bare env.
+
+    Reads ``"attitude"``, ``"rates"`` and ``"desired_attitude"`` (present in every env
+    tensordict, unaffected by observation normalisation) and writes ``"action"``: the
+    rotor throttles ``clip(k(s), 0, 1)``, shape ``(*B, 4)``.
+
+    Args:
+        gains: :class:`PDGains` or a Table 3 preset name.
+        total_lift: T of Eq. (17), a float or a ``(N,)`` tensor.
+    """
+
+    in_keys = [keys.ATTITUDE, keys.RATES, keys.DESIRED_ATTITUDE]
+    out_keys = ["action"]
+
+    def __init__(self, gains: PDGains | str = "param_iii", total_lift: ParamValue = 2.0) -> None:
+        super().__init__()
+        self.gains = get_preset(gains) if isinstance(gains, str) else gains
+        self.total_lift = total_lift
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        error = tensordict.get(keys.ATTITUDE) - tensordict.get(keys.DESIRED_ATTITUDE)
+        lift = self.total_lift
+        if isinstance(lift, torch.Tensor):
+            lift = lift.to(error)
+        throttle = pd_throttle(error, tensordict.get(keys.RATES), self.gains, lift)
+        tensordict.set("action", throttle.clamp(0.0, 1.0))
+        return tensordict

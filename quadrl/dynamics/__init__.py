@@ -1,0 +1,17 @@
+"""Quadrotor parameters and batched rotational dynamics (pure torch, no TorchRL)."""
+
+from quadrl.dynamics.model import (
+    DynamicsCoefficients,
+    angular_acceleration,
+    integrate,
+    step_params,
+)
+from quadrl.dynamics.params import QuadrotorParams
+
+__all__ = [
+    "DynamicsCoefficients",
+    "QuadrotorParams",
+    "angular_acceleration",
+    "integrate",
+    "step_params",
+]

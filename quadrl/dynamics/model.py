@@ -1,0 +1,135 @@
+"""Batched rotational dynamics of the quadrotor (Eqs. 1-4) and their integrators.
+
+Pure torch: device and dtype follow the inputs. Shapes: attitude and rates ``(*B, 3)``,
+throttle ``(*B, 4)`` with ``a_i = Omega_i^2 / Omega_m^2`` in [0, 1]. Per-env parameters of
+shape ``(N,)`` broadcast against the last batch dimension.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from quadrl.dynamics.params import ParamValue, QuadrotorParams
+
+
+def _as(value: ParamValue, device: torch.device | str, dtype: torch.dtype) -> ParamValue:
+    if isinstance(value, torch.Tensor):
+        return value.to(device=device, dtype=dtype)
+    return float(value)
+
+
+@dataclass(frozen=True)
+class DynamicsCoefficients:
+    """The parameters of Eq. (3) folded into per-axis gains (floats or ``(N,)`` tensors).
+
+    ``acc_phi = roll_gain (a4 - a2) - gyro_x q s_d - drag_x p + cross_x q r`` and so on,
+    with ``s_d = sqrt(a1) - sqrt(a2) + sqrt(a3) - sqrt(a4)`` (so ``Omega_d = Omega_m s_d``).
+    """
+
+    roll_gain: ParamValue  # L b Omega_m^2 / I_x   (rad/s^2 per unit throttle)
+    pitch_gain: ParamValue  # L b Omega_m^2 / I_y
+    yaw_gain: ParamValue  # K_psi Omega_m^2 / I_z
+    gyro_x: ParamValue  # I_p Omega_m / I_x
+    gyro_y: ParamValue  # I_p Omega_m / I_y
+    drag_x: ParamValue  # d_phi / I_x
+    drag_y: ParamValue
+    drag_z: ParamValue
+    cross_x: ParamValue  # (I_y - I_z) / I_x
+    cross_y: ParamValue  # (I_z - I_x) / I_y
+    cross_z: ParamValue  # (I_x - I_y) / I_z
+
+    @classmethod
+    def from_params(
+        cls,
+        p: QuadrotorParams,
+        device: torch.device | str = "cpu",
+        dtype: torch.dtype = torch.float32,
+    ) -> DynamicsCoefficients:
+        w2 = p.omega_max**2
+        ix, iy, iz = p.inertia_x, p.inertia_y, p.inertia_z
+        values = {
+            "roll_gain": p.arm_length * p.thrust_coeff * w2 / ix,
+            "pitch_gain": p.arm_length * p.thrust_coeff * w2 / iy,
+            "yaw_gain": p.yaw_coeff * w2 / iz,
+            "gyro_x": p.rotor_inertia * p.omega_max / ix,
+            "gyro_y": p.rotor_inertia * p.omega_max / iy,
+            "drag_x": p.drag_x / ix,
+            "drag_y": p.drag_y / iy,
+            "drag_z": p.drag_z / iz,
+            "cross_x": (iy - iz) / ix,
+            "cross_y": (iz - ix) / iy,
+            "cross_z": (ix - iy) / iz,
+        }
+        return cls(**{k: _as(v, device, dtype) for k, v in values.items()})
+
+
+def angular_acceleration(rates: Tensor, throttle: Tensor, c: DynamicsCoefficients) -> Tensor:
+    """Eq. (3): angular accelerations ``(*B, 3)`` in rad/s^2.
+
+    Args:
+        rates: ``(*B, 3)`` ``[phi_dot, theta_dot, psi_dot]`` in rad/s (the paper's small-angle
+            model treats Euler-angle rates as body rates).
+        throttle: ``(*B, 4)`` rotor throttles in [0, 1].
+        c: folded coefficients (see :class:`DynamicsCoefficients`).
+    """
+    p, q, r = rates.unbind(-1)
+    a1, a2, a3, a4 = throttle.unbind(-1)
+    s1, s2, s3, s4 = throttle.sqrt().unbind(-1)
+    s_d = s1 - s2 + s3 - s4  # Omega_d / Omega_m (not squared)
+    acc_p = c.roll_gain * (a4 - a2) - c.gyro_x * q * s_d - c.drag_x * p + c.cross_x * q * r
+    acc_q = c.pitch_gain * (a3 - a1) + c.gyro_y * p * s_d - c.drag_y * q + c.cross_y * p * r
+    acc_r = c.yaw_gain * (a1 - a2 + a3 - a4) - c.drag_z * r + c.cross_z * p * q
+    return torch.stack((acc_p, acc_q, acc_r), dim=-1)
+
+
+def integrate(
+    attitude: Tensor,
+    rates: Tensor,
+    throttle: Tensor,
+    c: DynamicsCoefficients,
+    dt: float,
+    rate_limit: float,
+    integrator: str = "euler",
+    substeps: int = 1,
+) -> tuple[Tensor, Tensor]:
+    """Advance the state by one control step of ``dt`` with the throttle held (Eq. 4).
+
+    The rates are clamped to ``+-rate_limit`` after every sub-step.
+
+    Returns:
+        ``(attitude, rates)``, each ``(*B, 3)``.
+    """
+    h = dt / substeps
+    for _ in range(substeps):
+        if integrator == "euler":
+            acc = angular_acceleration(rates, throttle, c)
+            attitude = attitude + h * rates
+            rates = rates + h * acc
+        elif integrator == "rk4":
+            k1a, k1r = rates, angular_acceleration(rates, throttle, c)
+            r2 = rates + 0.5 * h * k1r
+            k2r = angular_acceleration(r2, throttle, c)
+            r3 = rates + 0.5 * h * k2r
+            k3r = angular_acceleration(r3, throttle, c)
+            r4 = rates + h * k3r
+            k4r = angular_acceleration(r4, throttle, c)
+            attitude = attitude + (h / 6.0) * (k1a + 2.0 * r2 + 2.0 * r3 + r4)
+            rates = rates + (h / 6.0) * (k1r + 2.0 * k2r + 2.0 * k3r + k4r)
+        else:
+            raise ValueError(f"integrator must be 'euler' or 'rk4', got {integrator!r}")
+        rates = rates.clamp(-rate_limit, rate_limit)
+    return attitude, rates
+
+
+def step_params(
+    attitude: Tensor, rates: Tensor, throttle: Tensor, params: QuadrotorParams
+) -> tuple[Tensor, Tensor]:
+    """Convenience: :func:`integrate` with coefficients built from ``params``."""
+    c = DynamicsCoefficients.from_params(params, attitude.device, attitude.dtype)
+    return integrate(
+        attitude, rates, throttle, c, params.dt, params.rate_limit, params.integrator,
+        params.substeps,
+    )

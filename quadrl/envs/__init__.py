@@ -1,0 +1,5 @@
+"""TorchRL environments."""
+
+from quadrl.envs.attitude import QuadrotorAttitudeEnv
+
+__all__ = ["QuadrotorAttitudeEnv"]

@@ -1,0 +1,5 @@
+"""TorchRL transforms."""
+
+from quadrl.transforms.sas import StabilityAugmentationTransform
+
+__all__ = ["StabilityAugmentationTransform"]

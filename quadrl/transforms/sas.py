@@ -1,0 +1,91 @@
+"""PD stability augmentation as a TorchRL action transform (Eqs. 14-17)."""
+
+from __future__ import annotations
+
+from tensordict import TensorDictBase
+from torchrl.data import Bounded, Composite, TensorSpec
+from torchrl.envs.transforms import Transform
+
+from quadrl import keys
+from quadrl.controllers.laws import PDGains, get_preset, pd_throttle
+
+
+class StabilityAugmentationTransform(Transform):
+    """Turns the agent's action into a residual on top of a PD law: Eqs. (14)-(15).
+
+    The env seen by the agent is ``f'(s, a') = f(s, clip(k(s) + a', 0, 1))`` with ``k(s)`` the
+    PD law (Eq. 16, sign convention of :class:`~quadrl.controllers.laws.PDGains`) through the
+    mixer (Eq. 17). The agent's action spec becomes ``[-residual_limit, residual_limit]^4``
+    (throttle units). The collected ``"action"`` stays the agent's own residual (TorchRL
+    applies the inverse transform to a shallow copy), and the env records the applied
+    throttle under ``("next", "applied_action")``.
+
+    Args:
+        gains: a :class:`PDGains` or a Table 3 preset name (``"param_i"``, ``"param_ii"``,
+            ``"param_iii"``).
+        residual_limit: half-width of the residual action range (> 0). 0.5 lets the agent
+            move any rotor from hover to idle or full throttle.
+        total_lift: T of Eq. (17); ``None`` takes the parent env's (per-env) value.
+    """
+
+    def __init__(
+        self,
+        gains: PDGains | str = "param_iii",
+        residual_limit: float = 0.5,
+        total_lift: float | None = None,
+    ) -> None:
+        super().__init__(in_keys_inv=["action"], out_keys_inv=["action"])
+        self.gains = get_preset(gains) if isinstance(gains, str) else gains
+        if not isinstance(self.gains, PDGains):
+            raise TypeError(f"gains must be PDGains or a preset name, got {gains!r}")
+        if not (isinstance(residual_limit, int | float) and residual_limit > 0):
+            raise ValueError(f"residual_limit must be > 0, got {residual_limit!r}")
+        if total_lift is not None and not 0 < total_lift <= 4:
+            raise ValueError(f"total_lift must be in (0, 4], got {total_lift!r}")
+        self.residual_limit = float(residual_limit)
+        self._total_lift = total_lift
+
+    @property
+    def total_lift(self):
+        if self._total_lift is not None:
+            return self._total_lift
+        parent = self.parent
+        base = parent.base_env if parent is not None else None
+        if base is None or not hasattr(base, "total_lift"):
+            raise RuntimeError(
+                "StabilityAugmentationTransform needs total_lift: pass it, or attach the "
+                "transform to a QuadrotorAttitudeEnv"
+            )
+        return base.total_lift.unsqueeze(-1)
+
+    def augment(self, tensordict: TensorDictBase):
+        """``k(s)`` for the state in ``tensordict``: ``(*B, 4)`` unclipped throttles."""
+        error = tensordict.get(keys.ATTITUDE) - tensordict.get(keys.DESIRED_ATTITUDE)
+        lift = self.total_lift
+        if not isinstance(lift, float | int) and lift.ndim == 2 and tensordict.ndim > 1:
+            # (N, 1) per-env lift against a (..., N, 3) state: broadcast over leading dims
+            lift = lift.squeeze(-1)
+        return pd_throttle(error, tensordict.get(keys.RATES), self.gains, _lift_for(lift))
+
+    def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
+        residual = tensordict.get("action")
+        applied = (self.augment(tensordict) + residual).clamp(0.0, 1.0)  # Eq. 14
+        tensordict.set("action", applied)
+        return tensordict
+
+    def transform_action_spec(self, action_spec: TensorSpec) -> TensorSpec:
+        if isinstance(action_spec, Composite):
+            inner = action_spec["action"]
+            action_spec["action"] = self.transform_action_spec(inner)
+            return action_spec
+        lim = self.residual_limit
+        return Bounded(
+            -lim, lim, action_spec.shape, device=action_spec.device, dtype=action_spec.dtype
+        )
+
+
+def _lift_for(lift):
+    # pd_throttle's mixer adds the lift to (*B,) torque components
+    if isinstance(lift, float | int):
+        return float(lift)
+    return lift.squeeze(-1) if lift.ndim >= 1 and lift.shape[-1] == 1 else lift
