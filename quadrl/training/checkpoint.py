@@ -1,0 +1,116 @@
+"""Atomic checkpoints and loading of trained policies for evaluation."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+from omegaconf import OmegaConf
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torch import nn
+from torchrl.envs import TransformedEnv
+
+from quadrl import keys
+from quadrl.config import TrainConfig
+from quadrl.models import build_actor
+
+CHECKPOINT_NAME = "checkpoint.pt"
+
+
+def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> Path:
+    """Write ``payload`` to ``path`` atomically: a crash leaves the old file or the new one,
+    never a partial file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            torch.save(payload, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def resolve_checkpoint(path: str | Path) -> Path:
+    """A checkpoint file, or a run dir holding ``checkpoint.pt``; clear error if missing."""
+    p = Path(path).expanduser()
+    if p.is_dir():
+        p = p / CHECKPOINT_NAME
+    if not p.is_file():
+        raise FileNotFoundError(f"checkpoint not found: {path!s} (expected a file or a run dir "
+                                f"containing {CHECKPOINT_NAME})")
+    return p
+
+
+def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:
+    p = resolve_checkpoint(path)
+    try:
+        payload = torch.load(p, map_location=map_location, weights_only=False)
+    except Exception as err:
+        raise ValueError(f"checkpoint {p} could not be read: {err}") from err
+    if not isinstance(payload, dict) or "config" not in payload or "loss" not in payload:
+        raise ValueError(f"{p} is not a quadrl training checkpoint")
+    return payload
+
+
+def config_from_checkpoint(payload: dict[str, Any]) -> TrainConfig:
+    merged = OmegaConf.merge(OmegaConf.structured(TrainConfig), payload["config"])
+    obj = OmegaConf.to_object(merged)
+    assert isinstance(obj, TrainConfig)
+    return obj
+
+
+@dataclass
+class LoadedPolicy:
+    """A trained policy ready for evaluation.
+
+    Attributes:
+        policy: deterministic actor (the Gaussian mean) writing ``"action"``; for a SAS variant
+            its action is the residual, so run it in :meth:`make_env`'s env.
+        config: the training run's config.
+        name: the variant trained, e.g. ``ppo_dwc_pd-param_iii``.
+        frames: frames the policy was trained on.
+    """
+
+    policy: TensorDictSequential
+    config: TrainConfig
+    name: str
+    frames: int
+
+    def make_env(self, num_envs: int, device: str | torch.device = "cpu", **kwargs: Any) -> TransformedEnv:
+        """An env with the same SAS as in training; ``kwargs`` go to ``make_base_env``."""
+        from quadrl.training.factory import make_env
+
+        return make_env(self.config.env, self.config.sas, device, num_envs=num_envs,
+                        track_returns=False, **kwargs)
+
+
+def deterministic_policy(actor) -> TensorDictSequential:
+    """The actor's mean as a deterministic policy: ``"observation" -> "action"``."""
+    head = actor.module[0] if hasattr(actor, "module") else actor
+    return TensorDictSequential(
+        head, TensorDictModule(nn.Identity(), in_keys=[keys.LOC], out_keys=["action"])
+    )
+
+
+def load_policy(path: str | Path, device: str | torch.device = "cpu") -> LoadedPolicy:
+    """Load a training checkpoint (file or run dir) as a deterministic policy."""
+    from quadrl.training.factory import make_env, model_kwargs
+
+    payload = load_checkpoint(path, map_location=device)
+    cfg = config_from_checkpoint(payload)
+    env = make_env(cfg.env, cfg.sas, "cpu", num_envs=1, track_returns=False)
+    actor = build_actor(env.action_spec, **model_kwargs(cfg.model))
+    actor.load_state_dict(payload["actor"])
+    actor.to(device)
+    policy = deterministic_policy(actor)
+    policy.eval()
+    return LoadedPolicy(policy=policy, config=cfg, name=cfg.variant, frames=int(payload["frames"]))

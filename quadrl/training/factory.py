@@ -1,0 +1,130 @@
+"""Build envs, models and losses from typed configs."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import torch
+from torchrl.envs import Compose, RewardSum, TransformedEnv
+from torchrl.objectives import ClipPPOLoss, LossModule
+
+from quadrl.config import AlgoConfig, EnvConfig, ModelConfig, ParamsConfig, SasConfig
+from quadrl.controllers.laws import PDGains
+from quadrl.dynamics import QuadrotorParams
+from quadrl.envs import QuadrotorAttitudeEnv
+from quadrl.transforms import StabilityAugmentationTransform
+
+
+def make_params(cfg: ParamsConfig, **overrides: Any) -> QuadrotorParams:
+    """QuadrotorParams from the config (degrees converted to rad); ``overrides`` may hold
+    per-env tensors, e.g. ``arm_length=torch.tensor([...])``."""
+    values = {
+        k: getattr(cfg, k)
+        for k in QuadrotorParams.physical_fields() + ("dt", "integrator", "substeps")
+    }
+    values["rate_limit"] = math.radians(cfg.rate_limit_deg)
+    values["angle_limit"] = math.radians(cfg.angle_limit_deg)
+    values.update(overrides)
+    return QuadrotorParams(**values)
+
+
+def make_sas(cfg: SasConfig) -> StabilityAugmentationTransform | None:
+    if not cfg.enabled:
+        return None
+    assert cfg.k_p is not None and cfg.k_d is not None
+    gains = PDGains(k_p=tuple(cfg.k_p), k_d=tuple(cfg.k_d))  # type: ignore[arg-type]
+    return StabilityAugmentationTransform(gains, residual_limit=cfg.residual_limit)
+
+
+def make_base_env(
+    cfg: EnvConfig,
+    device: str | torch.device = "cpu",
+    seed: int | None = None,
+    num_envs: int | None = None,
+    params_overrides: dict[str, Any] | None = None,
+    **env_overrides: Any,
+) -> QuadrotorAttitudeEnv:
+    """The bare env from the config. ``env_overrides`` replace constructor arguments (e.g.
+    ``initial_attitude_deg``, ``episode_length_s``); ``params_overrides`` replace airframe
+    fields (scalars or per-env tensors)."""
+    kwargs: dict[str, Any] = {
+        "alpha": cfg.alpha,
+        "beta": cfg.beta,
+        "termination_penalty": cfg.termination_penalty,
+        "episode_length_s": cfg.episode_length_s,
+        "init_attitude_range_deg": cfg.init_attitude_range_deg,
+        "init_rate_range_deg": cfg.init_rate_range_deg,
+        "desired_attitude_deg": list(cfg.desired_attitude_deg),
+        "desired_attitude_range_deg": cfg.desired_attitude_range_deg,
+        "randomize": (
+            {"arm_length": tuple(cfg.randomize_arm_length)} if cfg.randomize_arm_length else None
+        ),
+    }
+    kwargs.update(env_overrides)
+    return QuadrotorAttitudeEnv(
+        num_envs=num_envs if num_envs is not None else cfg.num_envs,
+        device=device,
+        params=make_params(cfg.params, **(params_overrides or {})),
+        seed=seed,
+        **kwargs,
+    )
+
+
+def make_env(
+    env_cfg: EnvConfig,
+    sas_cfg: SasConfig,
+    device: str | torch.device = "cpu",
+    seed: int | None = None,
+    track_returns: bool = True,
+    **kwargs: Any,
+) -> TransformedEnv:
+    """Training/evaluation env: the bare env, the SAS transform if enabled, and a
+    ``RewardSum`` that writes ``"episode_reward"``."""
+    transforms = []
+    sas = make_sas(sas_cfg)
+    if sas is not None:
+        transforms.append(sas)
+    if track_returns:
+        transforms.append(RewardSum())
+    return TransformedEnv(make_base_env(env_cfg, device, seed, **kwargs), Compose(*transforms))
+
+
+def make_loss(algo: AlgoConfig, actor, critic) -> LossModule:
+    """``ClipPPOLoss`` (joint ratio) or :class:`DimensionWiseClipPPOLoss` (DISC)."""
+    common = {
+        "clip_epsilon": algo.clip_epsilon,
+        "entropy_bonus": algo.entropy_coeff > 0,
+        "entropy_coeff": algo.entropy_coeff,
+        "critic_coeff": algo.critic_coeff,
+        "loss_critic_type": "l2",
+        "normalize_advantage": algo.normalize_advantage,
+        "clip_value": algo.clip_value,
+    }
+    if algo.loss == "clip":
+        return ClipPPOLoss(actor, critic, **common)
+    from quadrl.objectives import DimensionWiseClipPPOLoss
+
+    d = algo.dwc
+    return DimensionWiseClipPPOLoss(
+        actor,
+        critic,
+        aggregation=d.aggregation,
+        self_normalize=d.self_normalize,
+        is_loss=d.is_loss,
+        alpha_is_init=d.alpha_is_init,
+        is_target=d.is_target,
+        is_factor=d.is_factor,
+        alpha_is_bounds=(d.alpha_is_min, d.alpha_is_max),
+        **common,
+    )
+
+
+def model_kwargs(cfg: ModelConfig) -> dict[str, Any]:
+    return {
+        "hidden": cfg.hidden,
+        "depth": cfg.depth,
+        "per_rotor": cfg.per_rotor,
+        "init": cfg.init,
+        "init_std": cfg.init_std,
+    }
