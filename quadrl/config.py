@@ -153,7 +153,7 @@ class AlgoConfig:
     name: str = "ppo_dwc_pd"
     loss: str = "dwc"
     clip_epsilon: float = 0.2
-    entropy_coeff: float = 0.0
+    entropy_coeff: float = 0.01
     critic_coeff: float = 0.5
     gamma: float = 0.99
     lmbda: float = 0.95

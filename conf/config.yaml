@@ -1,0 +1,48 @@
+# quadrl training config. Groups: env/, algo/, sas/, logger/; schema: quadrl.config.TrainConfig.
+# `python scripts/train.py algo=ppo_dwc sas=param_iii`; `-m` for sweeps.
+defaults:
+  - train_schema
+  - env: default
+  - sas: none
+  - algo: ppo_dwc_pd      # ppo_pd / ppo_dwc_pd switch sas to param_iii; an explicit sas= wins
+  - logger: wandb
+  - _self_
+
+seed: 0
+device: cpu
+torch_threads: null       # null: torch's default; sweeps with joblib set 1
+resume: null              # path to a checkpoint.pt (or its run dir) to continue
+progress: true
+
+model:
+  hidden: 64              # units per hidden layer (paper: 64)
+  depth: 2                # hidden layers (paper: 2)
+  per_rotor: false        # one sub-network per rotor (paper's Fig. 4)
+  init: orthogonal        # orthogonal (trains) | normal (paper's N(0, 1))
+  init_std: 0.5           # initial policy std, fraction of the action half-width
+
+optim:
+  lr: 3.0e-4              # paper: 2.5e-4
+  max_grad_norm: 0.5
+  anneal_lr: true         # linear decay to 0 over the run
+  eps: 1.0e-5
+
+collector:
+  total_frames: 1_048_576 # budget of the default main job (about a minute on 2 cores)
+  frames_per_batch: 32_768
+
+checkpoint:
+  every_iters: 8
+
+eval:
+  enabled: true           # tracking + worst-case evaluation at the end, next to PD-III
+  plot: true
+
+hydra:
+  run:
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}_${algo.name}_sas-${sas.name}_seed${seed}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    subdir: ${algo.name}_sas-${sas.name}_seed${seed}
+  job:
+    chdir: false

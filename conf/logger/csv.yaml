@@ -1,0 +1,2 @@
+backend: csv
+log_every: 1

@@ -1,0 +1,237 @@
+"""Reuse of recent batches (Algorithm 1, line 9; DISC's GAE-V and batch inclusion rule).
+
+DISC keeps the last ``L = 64`` collected batches, recomputes their advantages at every
+iteration with GAE whose traces are cut by truncated importance weights
+``c_t = min(1, rho_t)`` (``rho_t`` the joint ratio of Eq. (10)), and uses an old batch only
+while its policy has not drifted: ``mean_{t,d} |rho_{t,d} - 1| <= eps_b`` (``eps_b = 0.1``).
+TorchRL's ``VTrace`` is a different estimator, hence this module.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import Any
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.utils import NestedKey
+from torch import Tensor
+
+from quadrl import keys
+from quadrl.objectives.distributions import per_dimension_log_prob
+from quadrl.objectives.loss import ON_POLICY
+
+
+def truncated_is_gae(
+    reward: Tensor,
+    value: Tensor,
+    next_value: Tensor,
+    done: Tensor,
+    terminated: Tensor,
+    log_rho_joint: Tensor,
+    gamma: float,
+    lmbda: float,
+    *,
+    time_dim: int = -2,
+) -> tuple[Tensor, Tensor]:
+    """GAE with truncated importance weights (DISC's GAE-V).
+
+    ``delta_t = r_t + gamma * (1 - terminated_t) * V(s_{t+1}) - V(s_t)``,
+    ``A_t = delta_t + gamma * lambda * (1 - done_t) * c_{t+1} * A_{t+1}``,
+    ``c_t = min(1, rho_t)``, and the value target ``V(s_t) + c_t * A_t``. ``done_t`` and
+    ``terminated_t`` are the flags of the transition out of ``s_t`` (TorchRL's
+    ``("next", "done")``): the trace stops at any episode end, and the bootstrap from
+    ``next_value`` is kept on truncation and dropped on termination, as in TorchRL's GAE.
+    With ``rho = 1`` this is TorchRL's GAE exactly.
+
+    Layout: all inputs have the same shape, time along ``time_dim``; the default ``-2`` is
+    TorchRL's ``(*B, T, 1)`` (e.g. a collector batch ``(N, T)`` with a trailing 1); pass
+    ``time_dim=0`` for time-major ``(T, N)`` or ``time_dim=-1`` for ``(N, T)``.
+
+    Args:
+        reward: rewards ``r_t``. value: ``V(s_t)``. next_value: ``V(s_{t+1})``.
+        done: bool (or 0/1), episode ended after step ``t`` (terminated or truncated).
+        terminated: bool (or 0/1), ended by termination (no bootstrap).
+        log_rho_joint: ``log rho_t = sum_d log rho_{t,d}``, ratio of the current to the
+            behaviour policy (0 for on-policy data).
+        gamma: discount in ``[0, 1]``. lmbda: GAE lambda in ``[0, 1]``.
+        time_dim: the time dimension.
+
+    Returns:
+        ``(advantage, value_target)``, each shaped like ``reward``.
+    """
+    if not 0.0 <= gamma <= 1.0 or not 0.0 <= lmbda <= 1.0:
+        raise ValueError(f"gamma and lmbda must be in [0, 1], got {gamma!r} and {lmbda!r}")
+    inputs = {
+        "value": value,
+        "next_value": next_value,
+        "done": done,
+        "terminated": terminated,
+        "log_rho_joint": log_rho_joint,
+    }
+    for name, x in inputs.items():
+        if x.shape != reward.shape:
+            raise ValueError(
+                f"{name} has shape {tuple(x.shape)}, expected the reward's {tuple(reward.shape)}"
+            )
+    dtype = reward.dtype
+    not_done = 1.0 - done.to(dtype)
+    not_terminated = 1.0 - terminated.to(dtype)
+    trace = torch.exp(log_rho_joint.to(dtype).clamp(max=0.0))  # c_t = min(1, rho_t)
+    delta = reward + gamma * not_terminated * next_value - value
+
+    delta_t, not_done_t, trace_t = (x.movedim(time_dim, 0) for x in (delta, not_done, trace))
+    advantage_t = torch.empty_like(delta_t)
+    carried = torch.zeros_like(delta_t[0])  # c_{t+1} * A_{t+1}
+    for t in range(delta_t.shape[0] - 1, -1, -1):
+        advantage_t[t] = delta_t[t] + gamma * lmbda * not_done_t[t] * carried
+        carried = trace_t[t] * advantage_t[t]
+    advantage = advantage_t.movedim(0, time_dim)
+    return advantage, value + trace * advantage
+
+
+class BatchReuseBuffer:
+    """The last ``capacity`` collected batches, served back while they stay near-on-policy.
+
+    Call :meth:`add` with each new batch as soon as it is collected, then :meth:`gather`
+    with the current actor and critic, before any gradient step of the iteration: the newest
+    batch is the on-policy one. ``gather`` computes, under the current parameters,
+    ``rho_{t,d}`` against the stored behaviour log-probs, keeps the old batches with
+    ``mean_{t,d} |rho_{t,d} - 1| <= max_ratio_deviation`` (the newest always), recomputes
+    their advantages and value targets by :func:`truncated_is_gae` with the current critic,
+    marks the newest batch's samples ``"on_policy"`` (so ``J_IS`` uses only those), and
+    returns all kept samples flattened into one batch. Batches that fail the test stay stored
+    (the rule is re-evaluated each call) until they fall out of the window.
+
+    Args:
+        capacity: batches kept (DISC: 64).
+        max_ratio_deviation: ``eps_b`` of the inclusion rule (DISC: 0.1), ``> 0``.
+        gamma: discount. lmbda: GAE lambda.
+        action_key, log_prob_dims_key: stored action ``(*B, T, D)`` and behaviour
+            per-dimension log-probs ``(*B, T, D)``.
+        reward_key, done_key, terminated_key: ``(*B, T, 1)`` transition entries.
+        value_key, advantage_key, value_target_key, on_policy_key: keys written.
+
+    Stored batches have batch shape ``(*B, T)`` with time last (a TorchRL collector batch
+    ``(N, T)``); they must carry the critic's inputs for ``s_t`` and under ``"next"``.
+    """
+
+    def __init__(
+        self,
+        capacity: int = 64,
+        max_ratio_deviation: float = 0.1,
+        *,
+        gamma: float = 0.99,
+        lmbda: float = 0.95,
+        action_key: NestedKey = "action",
+        log_prob_dims_key: NestedKey = keys.LOG_PROB_DIMS,
+        reward_key: NestedKey = ("next", "reward"),
+        done_key: NestedKey = ("next", "done"),
+        terminated_key: NestedKey = ("next", "terminated"),
+        value_key: NestedKey = "state_value",
+        advantage_key: NestedKey = "advantage",
+        value_target_key: NestedKey = "value_target",
+        on_policy_key: NestedKey = ON_POLICY,
+    ) -> None:
+        if isinstance(capacity, bool) or not isinstance(capacity, int) or capacity < 1:
+            raise ValueError(f"capacity must be an int >= 1, got {capacity!r}")
+        if not max_ratio_deviation > 0.0:
+            raise ValueError(f"max_ratio_deviation must be > 0, got {max_ratio_deviation!r}")
+        if not 0.0 <= gamma <= 1.0 or not 0.0 <= lmbda <= 1.0:
+            raise ValueError(f"gamma and lmbda must be in [0, 1], got {gamma!r} and {lmbda!r}")
+        self.capacity = capacity
+        self.max_ratio_deviation = float(max_ratio_deviation)
+        self.gamma = float(gamma)
+        self.lmbda = float(lmbda)
+        self.action_key = action_key
+        self.log_prob_dims_key = log_prob_dims_key
+        self.reward_key = reward_key
+        self.done_key = done_key
+        self.terminated_key = terminated_key
+        self.value_key = value_key
+        self.advantage_key = advantage_key
+        self.value_target_key = value_target_key
+        self.on_policy_key = on_policy_key
+        self._batches: deque[TensorDictBase] = deque(maxlen=capacity)
+        self.last_deviations: list[float] = []
+        """``mean |rho - 1|`` of each stored batch (oldest first) at the last :meth:`gather`."""
+
+    def __len__(self) -> int:
+        return len(self._batches)
+
+    def clear(self) -> None:
+        self._batches.clear()
+
+    def add(self, batch: TensorDictBase) -> None:
+        """Store a detached copy of a freshly collected batch ``(*B, T)`` (evicts the oldest)."""
+        if batch.batch_dims < 1:
+            raise ValueError("a batch needs at least a time dimension (batch shape (*B, T))")
+        required = (
+            self.action_key,
+            self.log_prob_dims_key,
+            self.reward_key,
+            self.done_key,
+            self.terminated_key,
+        )
+        missing = [k for k in required if k not in batch.keys(include_nested=True)]
+        if missing:
+            raise KeyError(f"batch lacks {missing}; store the behaviour log-probs at collection")
+        # entries a previous use computed under older parameters are recomputed by gather
+        derived = [self.advantage_key, self.value_target_key, self.value_key, self.on_policy_key]
+        if isinstance(self.value_key, str):
+            derived.append(("next", self.value_key))
+        present = [k for k in derived if k in batch.keys(include_nested=True)]
+        self._batches.append(batch.exclude(*present).detach().clone())
+
+    @torch.no_grad()
+    def gather(self, actor: Any, critic: Any) -> TensorDictBase:
+        """Kept batches with fresh ``"advantage"``, ``"value_target"``, ``"state_value"`` and
+        ``"on_policy"``, flattened to batch shape ``(M,)``.
+
+        Args:
+            actor: probabilistic actor with ``get_dist(td)`` (the current policy).
+            critic: value module writing ``value_key`` ``(*B, T, 1)``.
+        """
+        if not self._batches:
+            raise RuntimeError("the buffer is empty: add the current batch first")
+        newest = len(self._batches) - 1
+        kept = []
+        self.last_deviations = []
+        for i, batch in enumerate(self._batches):
+            dist = actor.get_dist(batch.clone(False))
+            log_rho_dims = per_dimension_log_prob(dist, batch.get(self.action_key)) - batch.get(
+                self.log_prob_dims_key
+            )
+            deviation = float((log_rho_dims.exp() - 1.0).abs().mean())
+            self.last_deviations.append(deviation)
+            if i != newest and deviation > self.max_ratio_deviation:
+                continue
+            kept.append(self._with_targets(batch, log_rho_dims, critic, on_policy=i == newest))
+        return TensorDict.cat(kept, 0)
+
+    def _with_targets(
+        self, batch: TensorDictBase, log_rho_dims: Tensor, critic: Any, on_policy: bool
+    ) -> TensorDictBase:
+        td = batch.clone(False)
+        value = critic(batch.clone(False)).get(self.value_key)
+        next_value = critic(batch.get("next").clone(False)).get(self.value_key)
+        reward = td.get(self.reward_key)
+        advantage, value_target = truncated_is_gae(
+            reward,
+            value,
+            next_value,
+            td.get(self.done_key),
+            td.get(self.terminated_key),
+            log_rho_dims.sum(-1, keepdim=True).reshape(reward.shape),
+            self.gamma,
+            self.lmbda,
+            time_dim=batch.batch_dims - 1,
+        )
+        td.set(self.value_key, value)
+        td.set(self.advantage_key, advantage)
+        td.set(self.value_target_key, value_target)
+        td.set(
+            self.on_policy_key,
+            torch.full(td.batch_size, on_policy, dtype=torch.bool, device=reward.device),
+        )
+        return td.reshape(-1)

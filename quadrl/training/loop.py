@@ -1,0 +1,244 @@
+"""The training loop: TorchRL Collector -> GAE -> ReplayBuffer minibatches -> PPO/DWC update.
+
+A thin wiring of TorchRL pieces that reads top to bottom (CleanRL style) rather than
+TorchRL's ``Trainer``: the loop needs a once-per-iteration ``alpha_IS`` update, exact resume
+(collector carrier, RNG streams) and atomic checkpoints, which the Trainer's hooks and its
+own checkpointing would only wrap.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+from tensordict import TensorDict
+from torchrl.collectors import Collector
+from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacement
+from torchrl.objectives.value import GAE
+from tqdm.auto import tqdm
+
+from quadrl.config import ConfigError, TrainConfig
+from quadrl.models import build_actor, build_critic, collection_policy
+from quadrl.training.checkpoint import CHECKPOINT_NAME, load_checkpoint, save_checkpoint
+from quadrl.training.factory import make_env, make_loss, model_kwargs
+from quadrl.training.logger import RunLogger, truncate_csv
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class TrainResult:
+    run_dir: Path
+    checkpoint: Path
+    frames: int
+    iterations: int
+    wall_time_s: float
+    history: list[dict[str, float]] = field(default_factory=list)
+
+
+def resolve_device(name: str) -> torch.device:
+    device = torch.device(name)
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise ConfigError(f"device={name!r} is invalid: CUDA is not available on this machine")
+    return device
+
+
+def train(
+    cfg: TrainConfig,
+    run_dir: str | Path,
+    config_container: dict[str, Any] | None = None,
+    max_iterations: int | None = None,
+) -> TrainResult:
+    """Train ``cfg.variant`` and write logs and checkpoints under ``run_dir``.
+
+    Args:
+        cfg: validated config.
+        run_dir: output folder (the Hydra run dir).
+        config_container: the resolved config as plain containers, stored in checkpoints and
+            logged to wandb.
+        max_iterations: stop after this many iterations of this call (tests), checkpointing
+            as at the end.
+    """
+    run_dir = Path(run_dir)
+    device = resolve_device(cfg.device)
+    if cfg.torch_threads is not None:
+        torch.set_num_threads(cfg.torch_threads)
+    torch.manual_seed(cfg.seed)
+
+    payload = load_checkpoint(cfg.resume, map_location=device) if cfg.resume else None
+    env = make_env(cfg.env, cfg.sas, device, seed=cfg.seed)
+    actor = build_actor(env.action_spec, **model_kwargs(cfg.model)).to(device)
+    critic = build_critic(hidden=cfg.model.hidden, depth=cfg.model.depth, init=cfg.model.init).to(device)
+    loss_module = make_loss(cfg.algo, actor, critic)
+    advantage = GAE(
+        gamma=cfg.algo.gamma, lmbda=cfg.algo.lmbda, value_network=critic, average_gae=False
+    )
+    optim = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr, eps=cfg.optim.eps)
+
+    fpb = cfg.collector.frames_per_batch
+    n_iters = max(1, math.ceil(cfg.collector.total_frames / fpb))
+    iteration, frames, wandb_id = 0, 0, None
+    if payload is not None:
+        loss_module.load_state_dict(payload["loss"])
+        optim.load_state_dict(payload["optimizer"])
+        iteration, frames = int(payload["iteration"]), int(payload["frames"])
+        wandb_id = payload.get("wandb_id")
+        truncate_csv(run_dir, frames)
+    if iteration >= n_iters:
+        raise ConfigError(
+            f"resume={cfg.resume!r} is invalid: that run already finished its "
+            f"{n_iters} iterations"
+        )
+
+    collector = Collector(
+        env,
+        collection_policy(actor),
+        frames_per_batch=fpb,
+        total_frames=(n_iters - iteration) * fpb,
+        split_trajs=False,
+        device=device,
+        auto_register_policy_transforms=False,
+    )
+    if payload is not None:
+        _restore_streams(collector, env, payload)
+
+    replay = ReplayBuffer(
+        storage=LazyTensorStorage(fpb, device=device),
+        sampler=SamplerWithoutReplacement(),
+        batch_size=fpb // cfg.algo.num_minibatches,
+    )
+    logger = RunLogger(cfg.logger, run_dir, run_dir.name,
+                       {**(config_container or {}), "variant": cfg.variant}, wandb_id)
+    ckpt_path = run_dir / CHECKPOINT_NAME
+    history: list[dict[str, float]] = []
+    start_time, start_frames = time.perf_counter(), frames
+    bar = tqdm(total=n_iters * fpb, initial=frames, unit="frames", disable=not cfg.progress,
+               dynamic_ncols=True)
+    try:
+        for batch in collector:
+            t_update = time.perf_counter()
+            if cfg.optim.anneal_lr:
+                for group in optim.param_groups:
+                    group["lr"] = cfg.optim.lr * (1.0 - iteration / n_iters)
+            stats = _update(cfg, batch, advantage, loss_module, optim, replay)
+            iteration += 1
+            frames += batch.numel()
+            stats.update(_episode_stats(batch))
+            elapsed = time.perf_counter() - start_time
+            stats.update(
+                iteration=iteration,
+                frames=frames,
+                fps=(frames - start_frames) / max(elapsed, 1e-9),
+                update_time_s=time.perf_counter() - t_update,
+                lr=optim.param_groups[0]["lr"],
+            )
+            history.append(stats)
+            if iteration % cfg.logger.log_every == 0 or iteration == n_iters:
+                logger.log(stats, step=frames)
+            bar.update(batch.numel())
+            bar.set_postfix(fps=f"{stats['fps']:.0f}", ret=f"{stats.get('return_mean', float('nan')):.1f}")
+            stop = max_iterations is not None and len(history) >= max_iterations
+            if iteration % cfg.checkpoint.every_iters == 0 or iteration == n_iters or stop:
+                save_checkpoint(
+                    ckpt_path,
+                    _payload(cfg, config_container, loss_module, optim, collector, env,
+                             actor, iteration, frames, logger.wandb_id),
+                )
+            if stop:
+                break
+    finally:
+        bar.close()
+        collector.shutdown()
+        logger.close()
+    return TrainResult(run_dir, ckpt_path, frames, iteration, time.perf_counter() - start_time,
+                       history)
+
+
+def _update(cfg: TrainConfig, batch, advantage, loss_module, optim, replay) -> dict[str, float]:
+    """One iteration's PPO/DWC update on a collected ``(N, T)`` batch."""
+    with torch.no_grad():
+        advantage(batch)
+    replay.empty()
+    replay.extend(batch.reshape(-1))
+    sums: dict[str, float] = defaultdict(float)
+    steps = 0
+    params = list(loss_module.parameters())
+    for _ in range(cfg.algo.num_epochs):
+        for _ in range(cfg.algo.num_minibatches):
+            out = loss_module(replay.sample())
+            loss = sum(v for k, v in out.items() if k.startswith("loss_"))
+            optim.zero_grad(set_to_none=True)
+            loss.backward()
+            grad_norm = torch.nn.utils.clip_grad_norm_(params, cfg.optim.max_grad_norm)
+            optim.step()
+            steps += 1
+            sums["grad_norm"] += float(grad_norm)
+            for k, v in out.items():
+                if v.numel() == 1:
+                    sums[k] += float(v.detach())
+    stats = {k: v / steps for k, v in sums.items()}
+    if cfg.algo.loss == "dwc" and "J_IS" in stats:
+        stats["alpha_is"] = float(loss_module.update_alpha_is(stats["J_IS"]))  # Eq. 12
+    return stats
+
+
+def _episode_stats(batch) -> dict[str, float]:
+    done = batch.get(("next", "done")).squeeze(-1)
+    if not bool(done.any()):
+        return {}
+    ret = batch.get(("next", "episode_reward")).squeeze(-1)[done]
+    length = batch.get(("next", "step_count")).squeeze(-1)[done].float()
+    crashed = batch.get(("next", "terminated")).squeeze(-1)[done].float()
+    return {
+        "return_mean": float(ret.mean()),
+        "episode_length_mean": float(length.mean()),
+        "crash_fraction": float(crashed.mean()),
+        "episodes": float(done.sum()),
+    }
+
+
+def _payload(cfg, config_container, loss_module, optim, collector, env, actor, iteration,
+             frames, wandb_id) -> dict[str, Any]:
+    base = env.base_env
+    return {
+        "config": config_container if config_container is not None else _asdict(cfg),
+        "variant": cfg.variant,
+        "loss": loss_module.state_dict(),
+        "actor": actor.state_dict(),
+        "optimizer": optim.state_dict(),
+        "iteration": iteration,
+        "frames": frames,
+        "wandb_id": wandb_id,
+        # streams needed to continue exactly where an uninterrupted run would
+        "carrier": collector._carrier.clone(),  # the envs' current (mid-episode) states
+        "env_transform": env.transform.state_dict(),
+        "env_params": {k: v.clone() for k, v in base._param_tensors.items()},
+        "env_rng": base._generator.get_state(),
+        "torch_rng": torch.get_rng_state(),
+        "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None,
+    }
+
+
+def _restore_streams(collector, env, payload) -> None:
+    base = env.base_env
+    carrier: TensorDict = payload["carrier"]
+    collector._carrier.update(carrier.to(collector._carrier.device))
+    env.transform.load_state_dict(payload["env_transform"])
+    base._param_tensors.update({k: v.to(base.device) for k, v in payload["env_params"].items()})
+    base._refresh_coefficients()
+    base._generator.set_state(payload["env_rng"])
+    torch.set_rng_state(payload["torch_rng"])
+    if payload.get("cuda_rng") is not None and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(payload["cuda_rng"])
+
+
+def _asdict(cfg: TrainConfig) -> dict[str, Any]:
+    from omegaconf import OmegaConf
+
+    return OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True)  # type: ignore[return-value]
