@@ -1,14 +1,15 @@
+# @package _global_
+# PPO with PD stability augmentation (Algorithm 2); SAS defaults to Table 3 parameter III.
 defaults:
   - override /sas: param_iii
-
-# PPO with PD stability augmentation (Algorithm 2); SAS defaults to Table 3 parameter III.
-name: ppo_pd
-loss: clip
-clip_epsilon: 0.2
-entropy_coeff: 0.01       # Table 1 says 0.5: read as swapped with the value coeff (docs/deviations.md)
-critic_coeff: 0.5
-gamma: 0.99               # Table 1
-lmbda: 0.95
-num_epochs: 4
-num_minibatches: 4
-normalize_advantage: true
+algo:
+  name: ppo_pd
+  loss: clip
+  clip_epsilon: 0.2
+  entropy_coeff: 0.01       # Table 1 says 0.5: read as swapped with the value coeff (docs/deviations.md)
+  critic_coeff: 0.5
+  gamma: 0.99               # Table 1
+  lmbda: 0.95
+  num_epochs: 4
+  num_minibatches: 4
+  normalize_advantage: true
