@@ -19,7 +19,8 @@ def main(cfg: DictConfig) -> None:
     from quadrl.training.run import run
 
     try:
-        summary = run(cfg, HydraConfig.get().runtime.output_dir)
+        hc = HydraConfig.get()
+        summary = run(cfg, hc.runtime.output_dir, list(hc.overrides.task))
     except (ConfigError, FileNotFoundError) as err:
         logging.getLogger("quadrl").error("%s", err)
         sys.exit(2)

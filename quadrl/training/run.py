@@ -9,30 +9,62 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from quadrl.config import TrainConfig, to_train_config
-from quadrl.training.checkpoint import load_policy
+from quadrl.config import ConfigError, TrainConfig, to_train_config
+from quadrl.training.checkpoint import load_checkpoint, load_policy, resolve_checkpoint
 from quadrl.training.loop import TrainResult, resolve_device, train
 
 log = logging.getLogger(__name__)
 
 
-def prepare(cfg: DictConfig) -> tuple[TrainConfig, dict[str, Any]]:
-    """Validate everything that can be checked before any work starts."""
+# Keys a resumed run may change; everything else comes from the checkpoint's config.
+RESUME_OVERRIDABLE = ("resume", "progress", "device", "torch_threads", "collector.total_frames",
+                      "eval.enabled", "eval.plot", "checkpoint.every_iters")
+
+
+def prepare(
+    cfg: DictConfig, overrides: list[str] | None = None
+) -> tuple[TrainConfig, dict[str, Any], Path | None]:
+    """Validate everything that can be checked before any work starts.
+
+    With ``resume=PATH`` the run continues with the checkpoint's config (and in its run dir);
+    only :data:`RESUME_OVERRIDABLE` keys may be given alongside.
+
+    Returns:
+        The typed config, the same as plain containers, and the run dir to resume in (or None).
+    """
     typed = to_train_config(cfg)
     resolve_device(typed.device)
+    resume_dir = None
     if typed.resume is not None:
-        from quadrl.training.checkpoint import resolve_checkpoint
-
-        resolve_checkpoint(typed.resume)
+        ckpt = resolve_checkpoint(typed.resume)
+        bad = [o for o in overrides or [] if o.split("=")[0].lstrip("+~") not in RESUME_OVERRIDABLE]
+        if bad:
+            raise ConfigError(
+                f"resume={typed.resume!r} continues with the checkpoint's config; these "
+                f"overrides would change it: {bad}. Only {list(RESUME_OVERRIDABLE)} may be given."
+            )
+        saved = OmegaConf.create(load_checkpoint(ckpt)["config"])
+        for key in {o.split("=")[0].lstrip("+~") for o in overrides or []}:
+            OmegaConf.update(saved, key, OmegaConf.select(cfg, key), force_add=True)
+        OmegaConf.update(saved, "resume", str(ckpt))
+        cfg = OmegaConf.merge(OmegaConf.structured(TrainConfig), saved)  # type: ignore[assignment]
+        typed = to_train_config(cfg)
+        resume_dir = ckpt.parent
     container = OmegaConf.to_container(cfg, resolve=True)
     assert isinstance(container, dict)
-    return typed, container
+    return typed, container, resume_dir
 
 
-def run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
-    """Train ``cfg`` into ``run_dir`` and, if enabled, evaluate it; returns a summary."""
-    typed, container = prepare(cfg)
-    run_dir = Path(run_dir)
+def run(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = None) -> dict[str, Any]:
+    """Train ``cfg`` into ``run_dir`` and, if enabled, evaluate it; returns a summary.
+
+    Args:
+        cfg: the composed config.
+        run_dir: output dir (ignored when resuming: the checkpoint's run dir is used).
+        overrides: the command-line overrides, checked against what a resume may change.
+    """
+    typed, container, resume_dir = prepare(cfg, overrides)
+    run_dir = Path(resume_dir or run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create(container)))
     log.info("training %s (seed %d) into %s", typed.variant, typed.seed, run_dir)

@@ -1,0 +1,33 @@
+# quadrl evaluation config. Groups: scenario/, controller/, sas/, env/; schema:
+# quadrl.evaluation.config.EvalAppConfig (struct mode: a misspelt key is an error).
+#   python scripts/eval.py checkpoint=outputs/RUN scenario=robustness_size
+#   python scripts/eval.py controller=pid scenario=tracking
+#   python scripts/eval.py controller=pd sas=param_ii scenario=stability
+#   python scripts/eval.py controller=pd scenario=tracking \
+#       scenario.initial_attitude_deg=[[-30,-20,-10],[10,10,0]] scenario.arm_length=[0.31,0.8]
+defaults:
+  - eval_schema
+  - scenario: tracking
+  - controller: policy     # policy (needs checkpoint=) | pd | pid
+  - sas: param_iii         # PD gains of controller=pd; a checkpoint keeps its own SAS
+  - optional env: default  # the airframe; the dataclass defaults where conf/env/default.yaml is absent
+  - _self_
+
+checkpoint: null           # checkpoint.pt or a training run dir (controller=policy)
+device: cpu
+dtype: float64             # float64: a run's numbers do not depend on its batch; float32: training numerics
+env_from_checkpoint: true  # with a checkpoint: simulate the airframe it was trained on
+plot: true
+
+metrics:
+  band_deg: 1.0            # settling band (deg); also the least initial error for overshoot/rise
+  settling_hold_s: 1.0     # settled only if it then stays in the band this long before the end
+  steady_state_window_s: 2.0
+  rise_low: 0.1
+  rise_high: 0.9
+
+hydra:
+  run:
+    dir: outputs/eval/${now:%Y-%m-%d}/${now:%H-%M-%S}_${scenario.name}_${controller.name}
+  job:
+    chdir: false

@@ -1,0 +1,118 @@
+"""Short training runs through Hydra's compose API, resume after a kill, offline wandb."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from quadrl.training.checkpoint import load_checkpoint, load_policy
+from quadrl.training.loop import train
+from quadrl.training.run import prepare
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _mean(rows, key, part):
+    vals = [r[key] for r in rows if key in r]
+    k = max(1, len(vals) // 4)
+    return sum(vals[:k]) / k if part == "first" else sum(vals[-k:]) / k
+
+
+@pytest.mark.parametrize("algo", ["ppo", "ppo_dwc", "ppo_pd", "ppo_dwc_pd"])
+def test_short_training_improves_every_variant(compose_cfg, tiny, tmp_path, algo):
+    # Small but real: 64 envs with 1 s episodes, 80 iterations. Without SAS the policy must
+    # learn to stop crashing (episodes get longer); with SAS it must improve on the PD law
+    # it starts from (return goes up). Measured margins are several times these thresholds.
+    cfg = compose_cfg(
+        *tiny, f"algo={algo}", "env.episode_length_s=1.0", "collector.total_frames=163840",
+        "checkpoint.every_iters=100", "optim.lr=1e-3",
+    )
+    typed, container, _ = prepare(cfg)
+    result = train(typed, tmp_path, container)
+    h = result.history
+    assert result.frames == 163840
+    first, last = _mean(h, "return_mean", "first"), _mean(h, "return_mean", "last")
+    assert last > first + 0.1 * abs(first), (first, last)
+    if "pd" not in algo:
+        assert _mean(h, "crash_fraction", "last") < _mean(h, "crash_fraction", "first")
+    if "dwc" in algo:
+        assert all("alpha_is" in r and "zero_grad_fraction_dwc" in r for r in h)
+    assert (tmp_path / "checkpoint.pt").is_file()
+    assert (tmp_path / "logs" / "train" / "scalars" / "return_mean.csv").is_file()
+    loaded = load_policy(tmp_path)
+    assert loaded.name == typed.variant
+    assert loaded.frames == 163840
+
+
+def test_resume_continues_exactly_where_an_uninterrupted_run_ends(compose_cfg, tiny, tmp_path):
+    cfg = compose_cfg(*tiny, "algo=ppo_dwc_pd")
+    typed, container, _ = prepare(cfg)
+    train(typed, tmp_path / "full", container)
+    train(typed, tmp_path / "part", container, max_iterations=2)
+    assert load_checkpoint(tmp_path / "part")["iteration"] == 2
+    resumed_cfg = compose_cfg(*tiny, "algo=ppo_dwc_pd", f"resume={tmp_path / 'part'}")
+    typed2, container2, run_dir = prepare(resumed_cfg, [f"resume={tmp_path / 'part'}"])
+    assert run_dir == tmp_path / "part"
+    train(typed2, run_dir, container2)
+    full, part = load_checkpoint(tmp_path / "full"), load_checkpoint(tmp_path / "part")
+    assert part["frames"] == full["frames"] == 8192
+    for k, v in full["loss"].items():
+        assert torch.equal(v, part["loss"][k]), k
+    csv = "logs/train/scalars/loss_critic.csv"
+    assert (tmp_path / "full" / csv).read_text() == (tmp_path / "part" / csv).read_text()
+
+
+def test_resume_refuses_overrides_that_change_the_run(compose_cfg, tiny, tmp_path):
+    cfg = compose_cfg(*tiny, "algo=ppo")
+    typed, container, _ = prepare(cfg)
+    train(typed, tmp_path, container, max_iterations=1)
+    bad = compose_cfg(*tiny, "algo=ppo", "optim.lr=0.1", f"resume={tmp_path}")
+    with pytest.raises(ValueError, match="optim.lr"):
+        prepare(bad, ["optim.lr=0.1", f"resume={tmp_path}"])
+
+
+def test_killed_run_resumes_to_completion(tiny, tmp_path):
+    """SIGKILL a training process after its first checkpoint, then resume it."""
+    run_dir = tmp_path / "run"
+    args = [sys.executable, str(ROOT / "scripts" / "train.py"), *tiny, "algo=ppo",
+            "collector.total_frames=40960", f"hydra.run.dir={run_dir}"]
+    env = {**os.environ, "WANDB_MODE": "disabled"}
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    ckpt = run_dir / "checkpoint.pt"
+    deadline = time.time() + 120
+    while not ckpt.exists() and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert ckpt.exists()
+    killed_at = load_checkpoint(ckpt)["iteration"]
+    assert killed_at < 20, "the run finished before it could be killed"
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "train.py"), f"resume={run_dir}",
+         f"hydra.run.dir={tmp_path / 'resume_invocation'}"],
+        capture_output=True, text=True, env=env, timeout=300,
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    final = load_checkpoint(ckpt)
+    assert final["iteration"] == 20 and final["frames"] == 40960
+    steps = [int(line.split(",")[0]) for line in
+             (run_dir / "logs/train/scalars/loss_critic.csv").read_text().split()]
+    assert steps == sorted(set(steps)) and steps[-1] == 40960
+
+
+def test_wandb_offline_run_is_written_without_network(compose_cfg, tiny, tmp_path, monkeypatch):
+    monkeypatch.setenv("WANDB_MODE", "offline")
+    monkeypatch.setenv("WANDB_SILENT", "true")
+    cfg = compose_cfg(*tiny, "algo=ppo", "logger=wandb", "collector.total_frames=4096")
+    typed, container, _ = prepare(cfg)
+    train(typed, tmp_path, container)
+    runs = list((tmp_path / "wandb").glob("offline-run-*"))
+    assert len(runs) == 1
+    assert list(runs[0].glob("*.wandb")), "no offline run file for `wandb sync`"
