@@ -4,29 +4,47 @@ from __future__ import annotations
 
 import logging
 import sys
+import traceback
+from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
-from omegaconf import DictConfig
+from hydra.types import RunMode
+from omegaconf import DictConfig, open_dict
 
 from quadrl.config import ConfigError, register_configs
 
 register_configs()
+log = logging.getLogger("quadrl")
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 def main(cfg: DictConfig) -> None:
     from quadrl.training.run import run
 
+    hc = HydraConfig.get()
+    run_dir = Path(hc.runtime.output_dir)
+    multirun = hc.mode == RunMode.MULTIRUN
+    if multirun and "Joblib" in str(hc.launcher.get("_target_", "")) and cfg.torch_threads is None:
+        with open_dict(cfg):
+            cfg.torch_threads = 1  # parallel jobs share the cores: one thread each
     try:
-        hc = HydraConfig.get()
-        summary = run(cfg, hc.runtime.output_dir, list(hc.overrides.task))
+        summary = run(cfg, run_dir, list(hc.overrides.task))
     except (ConfigError, FileNotFoundError) as err:
-        logging.getLogger("quadrl").error("%s", err)
+        log.error("%s", err)
         sys.exit(2)
+    except Exception:
+        if not multirun:
+            raise
+        # A failed sweep job must not take the others down: record it and move on.
+        (run_dir / "FAILED").write_text(traceback.format_exc())
+        log.error("job failed, traceback in %s", run_dir / "FAILED")
+        return
+    print(
+        f"\n{summary['variant']}: {summary['frames']} frames in {summary['wall_time_s']:.1f} s "
+        f"({summary['fps'] or 0:.0f} frames/s), final mean return {summary['final_return_mean']}"
+    )
     report = summary.get("evaluation")
-    print(f"\n{summary['variant']}: {summary['frames']} frames in {summary['wall_time_s']:.1f} s "
-          f"({summary['fps'] or 0:.0f} frames/s), final mean return {summary['final_return_mean']}")
     if isinstance(report, str):
         print(report)
 

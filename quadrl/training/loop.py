@@ -14,6 +14,7 @@ import time
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
+from collections.abc import Callable
 from typing import Any
 
 import torch
@@ -54,6 +55,7 @@ def train(
     run_dir: str | Path,
     config_container: dict[str, Any] | None = None,
     max_iterations: int | None = None,
+    callback: Callable[[dict[str, float], Any], bool] | None = None,
 ) -> TrainResult:
     """Train ``cfg.variant`` and write logs and checkpoints under ``run_dir``.
 
@@ -64,6 +66,9 @@ def train(
             logged to wandb.
         max_iterations: stop after this many iterations of this call (tests), checkpointing
             as at the end.
+        callback: called after every iteration with that iteration's stats and the actor;
+            returning True stops training (checkpointing as at the end). Benchmarks use it
+            to stop at a performance threshold.
     """
     run_dir = Path(run_dir)
     device = resolve_device(cfg.device)
@@ -144,6 +149,8 @@ def train(
             bar.update(batch.numel())
             bar.set_postfix(fps=f"{stats['fps']:.0f}", ret=f"{stats.get('return_mean', float('nan')):.1f}")
             stop = max_iterations is not None and len(history) >= max_iterations
+            if callback is not None and callback(stats, actor):
+                stop = True
             if iteration % cfg.checkpoint.every_iters == 0 or iteration == n_iters or stop:
                 save_checkpoint(
                     ckpt_path,
