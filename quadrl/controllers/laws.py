@@ -56,11 +56,19 @@ def get_preset(name: str) -> PDGains:
 def mix(tau: Tensor, total_lift: ParamValue) -> Tensor:
     """Eq. (17): per-axis torque commands ``(*B, 3)`` to rotor throttles ``(*B, 4)``.
 
+    ``total_lift`` is a float or a per-env tensor ``(N,)`` or ``(N, 1)``, N being the first
+    batch dimension of ``tau`` (a step ``(N, 3)`` or a rollout ``(N, T, 3)``).
+
     With ``a = mix(tau, T)``: ``a4 - a2 = tau_phi``, ``a3 - a1 = tau_theta``,
     ``a1 - a2 + a3 - a4 = tau_psi`` and ``sum(a) = T``. Not clipped.
     """
     t_phi, t_theta, t_psi = tau.unbind(-1)
-    lift = total_lift if not isinstance(total_lift, Tensor) else total_lift.to(tau)
+    lift = total_lift
+    if isinstance(lift, Tensor):
+        lift = lift.to(tau)
+        if lift.ndim >= 1:
+            # per-env lift: the env dim leads tau's batch dims (TorchRL's (N, T) layout)
+            lift = lift.reshape(lift.shape[0], *([1] * (tau.ndim - 2)))
     a1 = lift + t_psi - 2.0 * t_theta
     a2 = lift - t_psi - 2.0 * t_phi
     a3 = lift + t_psi + 2.0 * t_theta

@@ -78,11 +78,15 @@ class PIDGains:
         return PDGains(k_p=self.k_p, k_d=self.k_d)
 
 
-DEFAULT_PID_GAINS = PIDGains(k_p=(-2.0, -2.0, -3.0), k_i=(-1.0, -1.0, -1.0), k_d=(-0.2, -0.2, -0.4))
+DEFAULT_PID_GAINS = PIDGains(
+    k_p=(-4.0, -4.0, -6.0), k_i=(-16.0, -16.0, -8.0), k_d=(-0.2, -0.2, -0.7)
+)
 """Gains tuned on the nominal airframe by ``scripts/tune_pid.py`` (``docs/pid_tuning.md``)."""
 
 
-def mixer_jacobian(dtype: torch.dtype = torch.float32, device: torch.device | str = "cpu") -> Tensor:
+def mixer_jacobian(
+    dtype: torch.dtype = torch.float32, device: torch.device | str = "cpu"
+) -> Tensor:
     """``(3, 4)`` matrix ``d a_j / d tau_i`` of the mixer of Eq. (17) (it is affine in tau)."""
     eye = torch.eye(3, dtype=dtype, device=device)
     return mix(eye, 0.0)
@@ -144,6 +148,11 @@ class PIDController(TensorDictModuleBase):
     in_keys = [keys.ATTITUDE, keys.RATES, keys.DESIRED_ATTITUDE, keys.STEP_COUNT]
     out_keys = ["action"]
 
+    k_p: Tensor
+    k_i: Tensor
+    k_d: Tensor
+    integral_limit: Tensor
+    jacobian: Tensor
     _integral: Tensor | None
 
     def __init__(
@@ -159,22 +168,36 @@ class PIDController(TensorDictModuleBase):
         else:
             table = list(gains)
             if not table or not all(isinstance(g, PIDGains) for g in table):
-                raise TypeError(f"gains must be PIDGains or a non-empty sequence of them, got {gains!r}")
+                raise TypeError(
+                    f"gains must be PIDGains or a non-empty sequence of them, got {gains!r}"
+                )
         for name in ("dt", "integral_torque_limit"):
             value = dt if name == "dt" else integral_torque_limit
-            if isinstance(value, bool) or not isinstance(value, int | float) or not (
-                math.isfinite(value) and value > 0
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, int | float)
+                or not (math.isfinite(value) and value > 0)
             ):
                 raise ValueError(f"PIDController.{name} must be a finite number > 0, got {value!r}")
         self.gains = gains if isinstance(gains, PIDGains) else tuple(table)
+        if isinstance(total_lift, Tensor):
+            if total_lift.ndim == 2 and total_lift.shape[-1] == 1:
+                total_lift = total_lift.squeeze(-1)  # (N, 1) would broadcast to (N, N) in mix
+            if total_lift.ndim > 1:
+                raise ValueError(
+                    f"PIDController.total_lift must be a float or a (N,) tensor, "
+                    f"got shape {tuple(total_lift.shape)}"
+                )
         self.total_lift = total_lift
         self.dt = float(dt)
         self.integral_torque_limit = float(integral_torque_limit)
+        # (3,) for shared gains, (N, 3) for one set per env; non-persistent: a checkpoint of
+        # the module holds no state, the gains come from the constructor.
         for name in ("k_p", "k_i", "k_d"):
             t = torch.tensor([getattr(g, name) for g in table], dtype=torch.float32)
             self.register_buffer(name, t[0] if len(table) == 1 else t, persistent=False)
-        k_i = self.k_i.abs()
-        limit = torch.where(k_i > 0, self.integral_torque_limit / k_i.clamp_min(1e-12), 0.0)
+        k_i_abs = self.k_i.abs()
+        limit = torch.where(k_i_abs > 0, self.integral_torque_limit / k_i_abs.clamp_min(1e-12), 0.0)
         self.register_buffer("integral_limit", limit, persistent=False)
         self.register_buffer("jacobian", mixer_jacobian(), persistent=False)
         self._integral = None
@@ -221,7 +244,9 @@ class PIDController(TensorDictModuleBase):
             or integral.dtype != error.dtype
         ):
             if integral is not None:
-                logger.debug("PIDController: batch %s -> %s, integrator reset", integral.shape, error.shape)
+                logger.debug(
+                    "PIDController: batch %s -> %s, integrator reset", integral.shape, error.shape
+                )
             integral = torch.zeros_like(error)
         fresh = step_count.reshape(error.shape[:-1] + (1,)) == 0
         integral = integral.masked_fill(fresh, 0.0)

@@ -118,6 +118,16 @@ def train(
         sampler=SamplerWithoutReplacement(),
         batch_size=fpb // cfg.algo.num_minibatches,
     )
+    reuse = None
+    if cfg.algo.loss == "dwc" and cfg.algo.dwc.reuse:
+        from quadrl.objectives import BatchReuseBuffer
+
+        reuse = BatchReuseBuffer(
+            capacity=cfg.algo.dwc.reuse_capacity,
+            max_ratio_deviation=cfg.algo.dwc.reuse_max_deviation,
+            gamma=cfg.algo.gamma,
+            lmbda=cfg.algo.lmbda,
+        )
     logger = RunLogger(cfg.logger, run_dir, run_dir.name,
                        {**(config_container or {}), "variant": cfg.variant}, wandb_id)
     ckpt_path = run_dir / CHECKPOINT_NAME
@@ -131,7 +141,7 @@ def train(
             if cfg.optim.anneal_lr:
                 for group in optim.param_groups:
                     group["lr"] = cfg.optim.lr * (1.0 - iteration / n_iters)
-            stats = _update(cfg, batch, advantage, loss_module, optim, replay)
+            stats = _update(cfg, batch, advantage, loss_module, optim, replay, reuse)
             iteration += 1
             frames += batch.numel()
             stats.update(_episode_stats(batch))
@@ -167,17 +177,38 @@ def train(
                        history)
 
 
-def _update(cfg: TrainConfig, batch, advantage, loss_module, optim, replay) -> dict[str, float]:
-    """One iteration's PPO/DWC update on a collected ``(N, T)`` batch."""
-    with torch.no_grad():
-        advantage(batch)
+def _update(
+    cfg: TrainConfig, batch, advantage, loss_module, optim, replay, reuse=None
+) -> dict[str, float]:
+    """One iteration's PPO/DWC update on a collected ``(N, T)`` batch.
+
+    With DISC's batch reuse (``reuse`` a :class:`BatchReuseBuffer`), the minibatches are
+    drawn from this batch plus the recent batches still close to the current policy, with
+    truncated-IS GAE advantages; the number of minibatches per epoch grows accordingly.
+    """
+    extra: dict[str, float] = {}
+    if reuse is None:
+        with torch.no_grad():
+            advantage(batch)
+        data = batch.reshape(-1)
+    else:
+        reuse.add(batch)
+        data = reuse.gather(loss_module.actor_network, loss_module.critic_network)
+        extra["reused_batches"] = float(len(data) // batch.numel() - 1)
+    if len(data) > replay.storage.max_size:
+        replay = ReplayBuffer(
+            storage=LazyTensorStorage(len(data), device=data.device),
+            sampler=SamplerWithoutReplacement(),
+            batch_size=replay.batch_size,
+        )
     replay.empty()
-    replay.extend(batch.reshape(-1))
+    replay.extend(data)
+    minibatches = max(1, len(data) // replay.batch_size)
     sums: dict[str, float] = defaultdict(float)
     steps = 0
     params = list(loss_module.parameters())
     for _ in range(cfg.algo.num_epochs):
-        for _ in range(cfg.algo.num_minibatches):
+        for _ in range(minibatches):
             out = loss_module(replay.sample())
             loss = sum(v for k, v in out.items() if k.startswith("loss_"))
             optim.zero_grad(set_to_none=True)
@@ -189,7 +220,7 @@ def _update(cfg: TrainConfig, batch, advantage, loss_module, optim, replay) -> d
             for k, v in out.items():
                 if v.numel() == 1:
                     sums[k] += float(v.detach())
-    stats = {k: v / steps for k, v in sums.items()}
+    stats = {k: v / steps for k, v in sums.items()} | extra
     if cfg.algo.loss == "dwc" and "J_IS" in stats:
         stats["alpha_is"] = float(loss_module.update_alpha_is(stats["J_IS"]))  # Eq. 12
     return stats

@@ -56,16 +56,12 @@ class StabilityAugmentationTransform(Transform):
                 "StabilityAugmentationTransform needs total_lift: pass it, or attach the "
                 "transform to a QuadrotorAttitudeEnv"
             )
-        return base.total_lift.unsqueeze(-1)
+        return base.total_lift
 
     def augment(self, tensordict: TensorDictBase):
         """``k(s)`` for the state in ``tensordict``: ``(*B, 4)`` unclipped throttles."""
         error = tensordict.get(keys.ATTITUDE) - tensordict.get(keys.DESIRED_ATTITUDE)
-        lift = self.total_lift
-        if not isinstance(lift, float | int) and lift.ndim == 2 and tensordict.ndim > 1:
-            # (N, 1) per-env lift against a (..., N, 3) state: broadcast over leading dims
-            lift = lift.squeeze(-1)
-        return pd_throttle(error, tensordict.get(keys.RATES), self.gains, _lift_for(lift))
+        return pd_throttle(error, tensordict.get(keys.RATES), self.gains, self.total_lift)
 
     def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
         residual = tensordict.get("action")
@@ -83,9 +79,3 @@ class StabilityAugmentationTransform(Transform):
             -lim, lim, action_spec.shape, device=action_spec.device, dtype=action_spec.dtype
         )
 
-
-def _lift_for(lift):
-    # pd_throttle's mixer adds the lift to (*B,) torque components
-    if isinstance(lift, float | int):
-        return float(lift)
-    return lift.squeeze(-1) if lift.ndim >= 1 and lift.shape[-1] == 1 else lift
