@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import os
+import uuid
 from pathlib import Path
 from typing import Any
 
@@ -51,9 +52,7 @@ class RunLogger:
             mode = cfg.mode
             if os.environ.get("WANDB_MODE") == "disabled":
                 mode = "disabled"  # tests and CI: never touch wandb's files or network
-            import wandb
-
-            wandb_id = wandb_id or wandb.util.generate_id()
+            wandb_id = wandb_id or uuid.uuid4().hex[:8]
             self.loggers.append(
                 WandbLogger(
                     run_name,

@@ -1,0 +1,73 @@
+"""Evaluation of controllers on the scenarios of Sec. IV: batched rollouts, metrics, files.
+
+- :mod:`~quadrl.evaluation.metrics`: step-response metrics and statistics (numpy).
+- :mod:`~quadrl.evaluation.scenarios`: scenario configs and their expansion into runs.
+- :mod:`~quadrl.evaluation.controllers`: PD, PID and trained-policy controllers.
+- :mod:`~quadrl.evaluation.rollout`: :func:`evaluate`, one batched rollout per scenario.
+- :mod:`~quadrl.evaluation.results`, :mod:`~quadrl.evaluation.io`: metrics of a batch and
+  the file formats (``summary.json``, ``metrics.csv``, ``trajectories.npz``).
+- :mod:`~quadrl.evaluation.api`: :func:`end_of_training`, :func:`run_eval`.
+
+Names are imported lazily, so that reading result files (``io``, ``results``) does not
+import torch. (The function ``rollout`` lives in :mod:`quadrl.evaluation.rollout`; it is not
+re-exported, since the submodule of the same name would shadow it.)
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from quadrl.evaluation.api import end_of_training, run_eval, write_outputs
+    from quadrl.evaluation.controllers import PDBaseline, PIDBaseline, PolicyController
+    from quadrl.evaluation.io import Trajectories, read_summary
+    from quadrl.evaluation.report import format_table
+    from quadrl.evaluation.results import EvalResult, MetricOptions, compute_metrics
+    from quadrl.evaluation.rollout import evaluate
+    from quadrl.evaluation.scenarios import SCENARIOS, ScenarioConfig, get_scenario
+
+_EXPORTS = {
+    "end_of_training": "api",
+    "run_eval": "api",
+    "write_outputs": "api",
+    "PDBaseline": "controllers",
+    "PIDBaseline": "controllers",
+    "PolicyController": "controllers",
+    "Trajectories": "io",
+    "read_summary": "io",
+    "format_table": "report",
+    "EvalResult": "results",
+    "MetricOptions": "results",
+    "compute_metrics": "results",
+    "evaluate": "rollout",
+    "SCENARIOS": "scenarios",
+    "ScenarioConfig": "scenarios",
+    "get_scenario": "scenarios",
+}
+
+__all__ = [
+    "SCENARIOS",
+    "EvalResult",
+    "MetricOptions",
+    "PDBaseline",
+    "PIDBaseline",
+    "PolicyController",
+    "ScenarioConfig",
+    "Trajectories",
+    "compute_metrics",
+    "end_of_training",
+    "evaluate",
+    "format_table",
+    "get_scenario",
+    "read_summary",
+    "run_eval",
+    "write_outputs",
+]
+
+
+def __getattr__(name: str) -> Any:
+    if name in _EXPORTS:
+        module = importlib.import_module(f"quadrl.evaluation.{_EXPORTS[name]}")
+        return getattr(module, name)
+    raise AttributeError(f"module 'quadrl.evaluation' has no attribute {name!r}")

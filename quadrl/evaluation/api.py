@@ -1,0 +1,147 @@
+"""Entry points: evaluate from an eval config, and the end-of-training evaluation."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from quadrl.config import ConfigError, EnvConfig
+from quadrl.controllers.laws import get_preset
+from quadrl.evaluation.config import DTYPES, EvalAppConfig
+from quadrl.evaluation.controllers import (
+    EvalController,
+    PDBaseline,
+    PIDBaseline,
+    PolicyController,
+)
+from quadrl.evaluation.io import write_json
+from quadrl.evaluation.report import format_table
+from quadrl.evaluation.results import EvalResult, MetricOptions
+from quadrl.evaluation.rollout import evaluate
+from quadrl.evaluation.scenarios import get_scenario
+
+if TYPE_CHECKING:
+    from quadrl.training.checkpoint import LoadedPolicy
+
+logger = logging.getLogger(__name__)
+
+END_OF_TRAINING_SCENARIOS = ("tracking", "worst_case")
+BASELINE_PRESET = "param_iii"
+
+
+def build_controller(cfg: EvalAppConfig) -> tuple[EvalController, EnvConfig]:
+    """The controller of a validated eval config and the env config to simulate it on.
+
+    Loads the checkpoint for ``controller=policy``; an unreadable one raises ConfigError.
+    """
+    name = cfg.controller.name
+    if name == "pd":
+        return PDBaseline.from_sas(cfg.sas), cfg.env
+    if name == "pid":
+        from quadrl.controllers.pid import PIDGains
+
+        c = cfg.controller
+        gains = None
+        if c.k_p is not None and c.k_i is not None and c.k_d is not None:
+            try:
+                gains = PIDGains(k_p=tuple(c.k_p), k_i=tuple(c.k_i), k_d=tuple(c.k_d))  # type: ignore[arg-type]
+            except ValueError as err:
+                raise ConfigError(str(err)) from None
+        return PIDBaseline(gains, c.integral_torque_limit), cfg.env
+    from quadrl.training.checkpoint import load_policy
+
+    assert cfg.checkpoint is not None
+    try:
+        loaded = load_policy(cfg.checkpoint, cfg.device)
+    except (ValueError, FileNotFoundError, RuntimeError, KeyError) as err:
+        raise ConfigError(f"checkpoint={cfg.checkpoint!r} could not be loaded: {err}") from None
+    env_cfg = loaded.config.env if cfg.env_from_checkpoint else cfg.env
+    return PolicyController(loaded), env_cfg
+
+
+def run_eval(cfg: EvalAppConfig) -> EvalResult:
+    """Evaluate the configured controller on the configured scenario (one batched rollout)."""
+    controller, env_cfg = build_controller(cfg)
+    return evaluate(
+        controller, cfg.scenario, env_cfg, cfg.device, cfg.metrics.options(), DTYPES[cfg.dtype]
+    )
+
+
+def write_outputs(result: EvalResult, out_dir: str | Path, plot: bool = True) -> dict[str, Path]:
+    """``summary.json``, ``metrics.csv``, ``trajectories.npz`` and (with ``plot``) the
+    attitude-response figure, plus the robustness figures where the scenario varies the arm
+    length, all in ``out_dir``; returns the paths by kind."""
+    paths = result.save(out_dir)
+    if plot:
+        from quadrl import plotting
+
+        out = Path(out_dir)
+        paths["attitude_response"] = plotting.plot_attitude_responses(
+            [paths["trajectories"]], out / "attitude_response.png"
+        )
+        if len(set(result.trajectories.arm_length.tolist())) > 1:
+            paths["error_vs_arm_length"] = plotting.plot_error_vs_arm_length(
+                [paths["summary"]], out / "error_vs_arm_length.png"
+            )
+            paths["robustness_map"] = plotting.plot_robustness_map(
+                [paths["summary"]], out / "robustness_map.png"
+            )
+        paths["mae_bars"] = plotting.plot_mae_bars([paths["summary"]], out / "mae_bars.png")
+    return paths
+
+
+def end_of_training(
+    loaded: LoadedPolicy,
+    run_dir: str | Path,
+    device: str = "cpu",
+    plot: bool = True,
+) -> str:
+    """Evaluate a freshly trained policy next to PD-III on ``tracking`` and ``worst_case``.
+
+    Both controllers run on the airframe of the training run (``loaded.config.env``).
+    Writes ``<run_dir>/eval/<scenario>/<controller>/{summary.json, metrics.csv,
+    trajectories.npz}``, the combined ``<run_dir>/eval.json`` (``{"policy", "frames",
+    "baseline", "scenarios": {scenario: {controller: summary}}}``) and, with ``plot``,
+    ``<run_dir>/attitude_response.png`` (drawn from the saved trajectories).
+
+    Args:
+        loaded: the trained policy (:func:`~quadrl.training.checkpoint.load_policy`).
+        run_dir: the training run dir.
+        device: torch device of the rollouts.
+        plot: write the figure.
+
+    Returns:
+        A table of per-axis steady-state MAE, settling time and IAE, policy next to PD-III.
+    """
+    run_dir = Path(run_dir)
+    controllers: list[EvalController] = [
+        PolicyController(loaded),
+        PDBaseline(get_preset(BASELINE_PRESET), BASELINE_PRESET),
+    ]
+    results: list[EvalResult] = []
+    npz: list[Path] = []
+    scenarios: dict[str, dict[str, Any]] = {}
+    for name in END_OF_TRAINING_SCENARIOS:
+        scenario = get_scenario(name)
+        for ctrl in controllers:
+            res = evaluate(ctrl, scenario, loaded.config.env, device, MetricOptions())
+            paths = res.save(run_dir / "eval" / name / ctrl.label)
+            npz.append(paths["trajectories"])
+            scenarios.setdefault(name, {})[ctrl.label] = res.summary()
+            results.append(res)
+    write_json(
+        run_dir / "eval.json",
+        {
+            "policy": loaded.name,
+            "frames": loaded.frames,
+            "baseline": controllers[1].label,
+            "scenarios": scenarios,
+        },
+    )
+    if plot:
+        from quadrl.plotting import plot_attitude_responses
+
+        plot_attitude_responses(npz, run_dir / "attitude_response.png")
+    logger.info("end-of-training evaluation written to %s", run_dir)
+    return format_table(results)

@@ -1,0 +1,177 @@
+"""Structured config of ``scripts/eval.py`` (``conf/eval.yaml``) and its validation.
+
+Groups: ``scenario/`` (:class:`~quadrl.evaluation.scenarios.ScenarioConfig`), ``controller/``
+(:class:`ControllerConfig`), ``sas/`` (the PD gains of ``controller=pd``) and ``env/`` (the
+airframe, :class:`~quadrl.config.EnvConfig`). :func:`to_eval_config` returns the typed config
+after every check, so that bad input fails before any work.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import torch
+from hydra.core.config_store import ConfigStore
+from omegaconf import DictConfig, OmegaConf
+
+from quadrl.config import ConfigError, EnvConfig, SasConfig, register_configs
+from quadrl.evaluation.results import MetricOptions
+from quadrl.evaluation.scenarios import ScenarioConfig, ScenarioError, expand
+
+CONTROLLERS = ("policy", "pd", "pid")
+DTYPES = {"float64": torch.float64, "float32": torch.float32}
+
+
+@dataclass
+class ControllerConfig:
+    """What is evaluated.
+
+    Attributes:
+        name: ``policy`` (the ``checkpoint``), ``pd`` (the PD law of the ``sas`` preset
+            alone) or ``pid`` (``quadrl.controllers.pid``).
+        k_p: PID proportional gains (roll, pitch, yaw); null = the PID default.
+        k_i: PID integral gains; null = the PID default.
+        k_d: PID rate gains; null = the PID default.
+        integral_torque_limit: PID anti-windup bound; null = the PID default.
+    """
+
+    name: str = "policy"
+    k_p: list[float] | None = None
+    k_i: list[float] | None = None
+    k_d: list[float] | None = None
+    integral_torque_limit: float | None = None
+
+
+@dataclass
+class MetricsConfig:
+    """See :class:`~quadrl.evaluation.results.MetricOptions`."""
+
+    band_deg: float = 1.0
+    settling_hold_s: float = 1.0
+    steady_state_window_s: float = 2.0
+    rise_low: float = 0.1
+    rise_high: float = 0.9
+
+    def options(self) -> MetricOptions:
+        return MetricOptions(
+            band_deg=self.band_deg,
+            settling_hold_s=self.settling_hold_s,
+            steady_state_window_s=self.steady_state_window_s,
+            rise_low=self.rise_low,
+            rise_high=self.rise_high,
+        )
+
+
+@dataclass
+class EvalAppConfig:
+    """Config of ``scripts/eval.py``.
+
+    Attributes:
+        checkpoint: a ``checkpoint.pt`` or a training run dir (``controller=policy`` only).
+        device: torch device of the rollout.
+        dtype: ``float64`` (default: a run's numbers do not depend on its batch) or
+            ``float32`` (the training numerics).
+        env_from_checkpoint: with a checkpoint, simulate the airframe it was trained on
+            (its ``env`` section) instead of this config's ``env``.
+        plot: write the figures.
+        controller: what is evaluated.
+        scenario: the scenario.
+        sas: PD gains for ``controller=pd`` (ignored otherwise: a policy keeps the SAS it
+            was trained with).
+        env: airframe and env settings.
+        metrics: metric settings.
+    """
+
+    checkpoint: str | None = None
+    device: str = "cpu"
+    dtype: str = "float64"
+    env_from_checkpoint: bool = True
+    plot: bool = True
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
+    sas: SasConfig = field(default_factory=SasConfig)
+    env: EnvConfig = field(default_factory=EnvConfig)
+    metrics: MetricsConfig = field(default_factory=MetricsConfig)
+
+
+def register_eval_configs() -> None:
+    """Register ``eval_schema`` (and the training schemas the shared groups may use)."""
+    register_configs()
+    ConfigStore.instance().store(name="eval_schema", node=EvalAppConfig)
+
+
+def _check_gains(cfg: ControllerConfig) -> None:
+    for key in ("k_p", "k_i", "k_d"):
+        v = getattr(cfg, key)
+        ok = v is None or (
+            len(v) == 3 and all(isinstance(x, int | float) and math.isfinite(x) for x in v)
+        )
+        if not ok:
+            raise ConfigError(f"controller.{key}={v!r} is invalid: expected null or 3 gains")
+    if (cfg.k_p is None) != (cfg.k_d is None) or (cfg.k_p is None) != (cfg.k_i is None):
+        raise ConfigError("controller.k_p, k_i and k_d must be given together (or all null)")
+
+
+def validate(cfg: EvalAppConfig) -> None:
+    """Every check that does not need the checkpoint's content; raises ConfigError."""
+    from quadrl.training.checkpoint import resolve_checkpoint
+
+    name = cfg.controller.name
+    if name not in CONTROLLERS:
+        raise ConfigError(f"controller={name!r} is invalid: expected one of {CONTROLLERS}")
+    if name == "policy":
+        if cfg.checkpoint is None:
+            raise ConfigError(
+                "controller=policy needs a trained policy: pass checkpoint=PATH (a "
+                "checkpoint.pt or a training run dir), or evaluate a baseline with "
+                "controller=pd sas=param_iii or controller=pid"
+            )
+        try:
+            resolve_checkpoint(cfg.checkpoint)
+        except FileNotFoundError as err:
+            raise ConfigError(str(err)) from None
+    elif cfg.checkpoint is not None:
+        raise ConfigError(
+            f"checkpoint={cfg.checkpoint!r} was given with controller={name}: a checkpoint is "
+            "evaluated with controller=policy (the default); drop one of the two"
+        )
+    if name == "pd" and not cfg.sas.enabled:
+        raise ConfigError(
+            "controller=pd needs PD gains, but sas=none: choose sas=param_i, param_ii or param_iii"
+        )
+    if name == "pid":
+        _check_gains(cfg.controller)
+    if cfg.dtype not in DTYPES:
+        raise ConfigError(f"dtype={cfg.dtype!r} is invalid: expected one of {tuple(DTYPES)}")
+    device = cfg.device
+    if device.split(":")[0] not in ("cpu", "cuda", "mps"):
+        raise ConfigError(f"device={device!r} is invalid: expected cpu, cuda, cuda:N or mps")
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise ConfigError(f"device={device!r} is not available on this machine (no CUDA)")
+    try:
+        cfg.metrics.options()
+        p = cfg.env.params
+        runs = expand(cfg.scenario, p.dt, p.arm_length, p.angle_limit_deg)
+    except (ScenarioError, ValueError) as err:
+        raise ConfigError(str(err)) from None
+    window = cfg.metrics.steady_state_window_s
+    if window > runs.num_steps * p.dt:
+        raise ConfigError(
+            f"metrics.steady_state_window_s={window!r} is longer than "
+            f"scenario.duration_s={cfg.scenario.duration_s!r}"
+        )
+
+
+def to_eval_config(cfg: DictConfig) -> EvalAppConfig:
+    """Typed, validated eval config; raises ConfigError with a one-paragraph message."""
+    try:
+        obj = OmegaConf.to_object(cfg)
+    except ConfigError:
+        raise
+    except Exception as err:  # OmegaConf validation errors name the key
+        raise ConfigError(" ".join(str(err).split())) from None
+    if not isinstance(obj, EvalAppConfig):
+        raise ConfigError(f"expected an eval config, got {type(obj).__name__}")
+    validate(obj)
+    return obj

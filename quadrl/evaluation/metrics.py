@@ -1,0 +1,344 @@
+"""Step-response metrics and across-run statistics. Pure numpy, no torch.
+
+Every per-axis metric takes an attitude-error array ``error`` of shape ``(R, T, 3)`` in
+degrees (R runs, T samples ``t_k = k * dt`` from ``t_0 = 0``, axes roll/pitch/yaw) and
+returns ``(R, 3)``. A sample that is ``NaN`` is *masked*: the run had left the flight
+envelope (see :func:`mask_after_exit`), and a metric whose definition needs a masked sample
+is undefined for that run.
+
+Conventions:
+
+- ``NaN`` = undefined (the run left the envelope inside the window that the metric needs,
+  or the axis starts with no error to speak of); ``inf`` = the event never happens in the
+  horizon (never settles, never rises to 90 %).
+- Crossing times are linearly interpolated between samples, so they are not quantised
+  to ``dt``.
+- Step-response metrics (overshoot, rise time) use the normalised response
+  ``y(t) = 1 - e(t) / e(0)``, which goes from 0 to 1 when the error is driven to 0.
+  They are ``NaN`` for an axis whose ``|e(0)|`` does not exceed ``min_initial_deg``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import scipy.stats
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+def _as_error(error: ArrayLike) -> FloatArray:
+    e = np.asarray(error, dtype=np.float64)
+    if e.ndim != 3:
+        raise ValueError(f"error must have shape (R, T, axes), got {e.shape}")
+    if e.shape[1] < 2:
+        raise ValueError(f"error needs at least 2 time samples, got {e.shape[1]}")
+    return e
+
+
+def _check_dt(dt: float) -> float:
+    if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be a finite number > 0 (s), got {dt!r}")
+    return float(dt)
+
+
+def mask_after_exit(values: ArrayLike, alive: ArrayLike) -> FloatArray:
+    """``values`` with every sample where ``alive`` is False set to NaN.
+
+    Args:
+        values: ``(R, T, ...)``.
+        alive: ``(R, T)`` bool, True while the run is still inside the envelope.
+
+    Returns:
+        ``(R, T, ...)`` float64 copy.
+    """
+    v = np.array(values, dtype=np.float64)
+    a = np.asarray(alive, dtype=bool)
+    if a.shape != v.shape[:2]:
+        raise ValueError(f"alive must have shape {v.shape[:2]}, got {a.shape}")
+    v[~a] = np.nan
+    return v
+
+
+def _crossing_time(above: FloatArray, level: float, k: NDArray[np.int64], dt: float) -> FloatArray:
+    """Time where the linear interpolant of ``above`` between samples ``k - 1`` and ``k``
+    reaches ``level`` (``above[k-1] < level <= above[k]``); ``k == 0`` gives 0."""
+    prev = np.take_along_axis(above, np.maximum(k - 1, 0)[:, None, :], axis=1)[:, 0]
+    cur = np.take_along_axis(above, k[:, None, :], axis=1)[:, 0]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        frac = np.where(cur > prev, (level - prev) / (cur - prev), 1.0)
+    frac = np.clip(np.nan_to_num(frac, nan=1.0), 0.0, 1.0)
+    return np.where(k == 0, 0.0, (k - 1 + frac) * dt)
+
+
+def steady_state_mae(error: ArrayLike, dt: float, window_s: float = 2.0) -> FloatArray:
+    """Mean absolute error over the last ``window_s`` seconds (Figs. 9, 16).
+
+    The window holds the samples with ``t >= t_end - window_s`` (101 samples for 2 s at
+    dt = 0.02 s). NaN if any of them is masked.
+
+    Args:
+        error: ``(R, T, 3)`` attitude error (deg).
+        dt: sample period (s).
+        window_s: length of the steady-state window (s), > 0.
+
+    Returns:
+        ``(R, 3)`` MAE in deg.
+    """
+    e = _as_error(error)
+    dt = _check_dt(dt)
+    if not window_s > 0:
+        raise ValueError(f"window_s must be > 0, got {window_s!r}")
+    t = np.arange(e.shape[1]) * dt
+    in_window = t >= t[-1] - window_s - 1e-9 * dt
+    return np.abs(e[:, in_window]).mean(axis=1)
+
+
+def settling_time(
+    error: ArrayLike, dt: float, band_deg: float = 1.0, hold_s: float = 0.0
+) -> FloatArray:
+    """First time after which ``|e|`` enters the band ``band_deg`` and stays in it.
+
+    Interpolated between the last sample outside the band and the next one; 0 if every
+    sample is inside; ``inf`` if the last sample is outside or masked (never settles within
+    the horizon, or left the envelope), or if the error stays in the band for less than
+    ``hold_s`` before the end (an oscillation that happens to pass through the band at
+    the last samples has not settled).
+
+    Args:
+        error: ``(R, T, 3)`` attitude error (deg).
+        dt: sample period (s).
+        band_deg: half-width of the band (deg), > 0.
+        hold_s: least time in the band before the end of the horizon (s), >= 0.
+
+    Returns:
+        ``(R, 3)`` settling time in s.
+    """
+    e = _as_error(error)
+    dt = _check_dt(dt)
+    if not band_deg > 0:
+        raise ValueError(f"band_deg must be > 0, got {band_deg!r}")
+    if not hold_s >= 0:
+        raise ValueError(f"hold_s must be >= 0, got {hold_s!r}")
+    mag = np.abs(e)
+    outside = ~(mag <= band_deg)  # NaN (masked) counts as outside
+    n = e.shape[1]
+    any_out = outside.any(axis=1)
+    last_out = n - 1 - np.argmax(outside[:, ::-1], axis=1)  # (R, 3)
+    k = np.minimum(last_out + 1, n - 1)
+    # crossing of -|e| upwards through -band between last_out and last_out + 1
+    t_cross = _crossing_time(-mag, -band_deg, k, dt)
+    result = np.where(any_out, t_cross, 0.0)
+    never = any_out & ((last_out == n - 1) | (t_cross > (n - 1) * dt - hold_s + 1e-9 * dt))
+    return np.where(never, np.inf, result)
+
+
+def _normalised_response(
+    e: FloatArray, min_initial_deg: float
+) -> tuple[FloatArray, NDArray[np.bool_]]:
+    e0 = e[:, :1, :]
+    defined = np.abs(e0[:, 0]) > min_initial_deg
+    with np.errstate(invalid="ignore", divide="ignore"):
+        y = 1.0 - e / np.where(np.abs(e0) > 0, e0, 1.0)
+    return y, defined
+
+
+def overshoot(error: ArrayLike, min_initial_deg: float = 1.0) -> FloatArray:
+    """Largest excursion past zero error, in % of the initial error.
+
+    ``100 * max(0, max_t (-e(t) / e(0)))`` over the unmasked samples: the peak of the
+    normalised response above 1. For a second-order step response with damping ratio
+    ``zeta < 1`` this is ``100 exp(-zeta pi / sqrt(1 - zeta^2))``.
+
+    Args:
+        error: ``(R, T, 3)`` attitude error (deg).
+        min_initial_deg: NaN for an axis with ``|e(0)| <= min_initial_deg`` (deg).
+
+    Returns:
+        ``(R, 3)`` overshoot in %.
+    """
+    e = _as_error(error)
+    y, defined = _normalised_response(e, min_initial_deg)
+    with np.errstate(invalid="ignore"):
+        peak = np.nanmax(np.where(np.isnan(y), -np.inf, y), axis=1)
+    return np.where(defined, 100.0 * np.maximum(peak - 1.0, 0.0), np.nan)
+
+
+def rise_time(
+    error: ArrayLike, dt: float, low: float = 0.1, high: float = 0.9, min_initial_deg: float = 1.0
+) -> FloatArray:
+    """Time for the normalised response to go from ``low`` to ``high`` (10 % to 90 % of the
+    initial error removed). For ``e = e0 exp(-t / tau)`` it is ``tau ln 9``.
+
+    Each level's time is the first (interpolated) crossing. ``inf`` if ``high`` is not
+    reached before the end or the first masked sample; NaN for an axis with
+    ``|e(0)| <= min_initial_deg``.
+
+    Args:
+        error: ``(R, T, 3)`` attitude error (deg).
+        dt: sample period (s).
+        low: lower fraction, in [0, high).
+        high: upper fraction, in (low, 1].
+        min_initial_deg: see :func:`overshoot`.
+
+    Returns:
+        ``(R, 3)`` rise time in s.
+    """
+    e = _as_error(error)
+    dt = _check_dt(dt)
+    if not 0 <= low < high <= 1:
+        raise ValueError(f"need 0 <= low < high <= 1, got low={low!r}, high={high!r}")
+    y, defined = _normalised_response(e, min_initial_deg)
+    # Samples after the first masked one never count: the run had left the envelope.
+    alive = np.cumprod(~np.isnan(y), axis=1).astype(bool)
+    y_alive = np.where(alive, y, -np.inf)
+    times = []
+    for level in (low, high):
+        reached = y_alive >= level
+        k = np.argmax(reached, axis=1)
+        t = _crossing_time(y_alive, level, k, dt)
+        times.append(np.where(reached.any(axis=1), t, np.inf))
+    with np.errstate(invalid="ignore"):
+        rise = times[1] - times[0]
+    return np.where(defined, rise, np.nan)
+
+
+def iae(error: ArrayLike, dt: float) -> FloatArray:
+    """Integral of the absolute error over the horizon, trapezoidal rule (deg s).
+
+    NaN if any sample is masked (the run left the envelope).
+
+    Args:
+        error: ``(R, T, 3)`` attitude error (deg).
+        dt: sample period (s).
+
+    Returns:
+        ``(R, 3)`` IAE in deg s.
+    """
+    e = _as_error(error)
+    dt = _check_dt(dt)
+    a = np.abs(e)
+    return dt * (a.sum(axis=1) - 0.5 * (a[:, 0] + a[:, -1]))
+
+
+def peak_rate(rates: ArrayLike, alive: ArrayLike | None = None) -> FloatArray:
+    """Largest ``|rate|`` per axis over the samples inside the envelope.
+
+    Args:
+        rates: ``(R, T, 3)`` angular rates (deg/s).
+        alive: optional ``(R, T)`` bool mask.
+
+    Returns:
+        ``(R, 3)`` peak rate in deg/s.
+    """
+    r = np.abs(np.asarray(rates, dtype=np.float64))
+    if alive is not None:
+        r = mask_after_exit(r, alive)
+    with np.errstate(invalid="ignore"):
+        return np.nanmax(np.where(np.isnan(r), -np.inf, r), axis=1)
+
+
+def _action_mask(applied: FloatArray, alive: ArrayLike | None) -> NDArray[np.bool_]:
+    if applied.ndim != 3:
+        raise ValueError(f"applied throttle must have shape (R, T, rotors), got {applied.shape}")
+    if alive is None:
+        return np.ones(applied.shape[:2], dtype=bool)
+    a = np.asarray(alive, dtype=bool)
+    # an action counts when the state it was computed from was inside the envelope
+    a = a[:, : applied.shape[1]]
+    if a.shape != applied.shape[:2]:
+        raise ValueError(f"alive must cover {applied.shape[:2]}, got {np.shape(alive)}")
+    return a
+
+
+def control_effort(
+    applied: ArrayLike, hover: ArrayLike = 0.5, alive: ArrayLike | None = None
+) -> FloatArray:
+    """Mean squared throttle deviation from hover, over rotors and steps inside the envelope.
+
+    Args:
+        applied: ``(R, T, 4)`` applied throttles in [0, 1]; step ``k`` acts on
+            ``[t_k, t_{k+1})``.
+        hover: hover throttle per rotor, scalar or ``(R,)`` (``total_lift / 4``).
+        alive: optional ``(R, T')`` mask of the states, ``T' >= T``.
+
+    Returns:
+        ``(R,)`` effort in throttle^2.
+    """
+    a = np.asarray(applied, dtype=np.float64)
+    m = _action_mask(a, alive)
+    h = np.broadcast_to(np.asarray(hover, dtype=np.float64), (a.shape[0],))[:, None, None]
+    sq = ((a - h) ** 2).mean(axis=2)
+    with np.errstate(invalid="ignore"):
+        return np.where(m, sq, 0.0).sum(axis=1) / m.sum(axis=1)
+
+
+def saturation_fraction(
+    applied: ArrayLike, alive: ArrayLike | None = None, tol: float = 1e-6
+) -> FloatArray:
+    """Fraction of (step, rotor) samples inside the envelope where the applied throttle is
+    at a limit (``<= tol`` or ``>= 1 - tol``).
+
+    Args:
+        applied: ``(R, T, 4)`` applied throttles in [0, 1].
+        alive: optional ``(R, T')`` mask of the states, ``T' >= T``.
+        tol: distance from 0 or 1 that counts as saturated.
+
+    Returns:
+        ``(R,)`` fraction in [0, 1].
+    """
+    a = np.asarray(applied, dtype=np.float64)
+    m = _action_mask(a, alive)
+    sat = ((a <= tol) | (a >= 1.0 - tol)).mean(axis=2)
+    with np.errstate(invalid="ignore"):
+        return np.where(m, sat, 0.0).sum(axis=1) / m.sum(axis=1)
+
+
+# ---------------------------------------------------------------------------- statistics
+def student_t_quantile(p: float, df: float) -> float:
+    """Quantile of Student's t with ``df`` degrees of freedom (``scipy.stats.t.ppf``).
+
+    Args:
+        p: probability in (0, 1).
+        df: degrees of freedom, > 0.
+    """
+    if not 0 < p < 1:
+        raise ValueError(f"p must be in (0, 1), got {p!r}")
+    if not df > 0:
+        raise ValueError(f"df must be > 0, got {df!r}")
+    return float(scipy.stats.t.ppf(p, df))
+
+
+def aggregate(values: ArrayLike, level: float = 0.95) -> dict[str, Any]:
+    """Mean, sample std and Student-t confidence interval over the first axis.
+
+    Non-finite entries (``NaN`` undefined, ``inf`` never happened) are left out element by
+    element; ``n`` says how many finite values each statistic used. With ``n < 2`` the std
+    and the interval are NaN.
+
+    Args:
+        values: ``(n, *S)`` one row per run or seed.
+        level: confidence level of the interval.
+
+    Returns:
+        ``{"mean", "std", "ci_low", "ci_high"}`` arrays of shape ``S`` and ``"n"`` (ints).
+    """
+    v = np.asarray(values, dtype=np.float64)
+    if v.ndim == 0 or v.shape[0] == 0:
+        raise ValueError(f"aggregate needs at least one row, got shape {v.shape}")
+    finite = np.isfinite(v)
+    n = finite.sum(axis=0)
+    x = np.where(finite, v, 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.where(n > 0, x.sum(axis=0) / n, np.nan)
+        dev = np.where(finite, v - mean, 0.0)
+        std = np.where(n > 1, np.sqrt((dev**2).sum(axis=0) / (n - 1)), np.nan)
+        t = np.vectorize(
+            lambda k: student_t_quantile(0.5 + level / 2, k - 1) if k > 1 else np.nan,
+            otypes=[np.float64],
+        )(n)
+        half = t * std / np.sqrt(n)
+    return {"mean": mean, "std": std, "ci_low": mean - half, "ci_high": mean + half, "n": n}

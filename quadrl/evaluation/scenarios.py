@@ -1,0 +1,240 @@
+"""Evaluation scenarios of Sec. IV (Figs. 8-19) and their expansion into batched runs.
+
+A scenario is a set of initial attitudes (explicit and/or seeded random draws) and a set of
+arm lengths. It expands to R runs, all simulated in one batched rollout:
+
+- ``combine="product"`` (default): every start with every arm length, start-major
+  (run ``i * A + j`` = start ``i``, arm length ``j``); R = S * A.
+- ``combine="zip"``: start ``i`` with arm length ``i``; S and A must be equal, or one of
+  them 1 (broadcast).
+
+The YAML files in ``conf/scenario/`` hold the same values as :data:`SCENARIOS` (a test
+keeps them equal); the library uses :data:`SCENARIOS` so that it does not depend on where
+``conf/`` lies.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+COMBINE = ("product", "zip")
+
+
+class ScenarioError(ValueError):
+    """A scenario value is malformed or out of range."""
+
+
+@dataclass
+class ScenarioConfig:
+    """One evaluation scenario, in degrees, metres and seconds.
+
+    Attributes:
+        name: scenario name (used in file names and tables).
+        initial_attitude_deg: explicit starts, ``[roll, pitch, yaw]`` or a list of them;
+            ``None`` for none.
+        random_starts: number of extra starts drawn uniformly per axis in
+            ``+-random_range_deg`` (appended after the explicit ones).
+        random_range_deg: half-width of the random starts (deg), inside the envelope.
+        seed: seed of the random starts (numpy ``default_rng``) and of the env.
+        arm_length: arm length(s) L (m), a number or a list; ``None`` = the env's.
+        combine: ``"product"`` or ``"zip"`` of starts and arm lengths (module docstring).
+        duration_s: simulated time (s); the rollout has ``round(duration_s / dt)`` steps.
+        desired_attitude_deg: target ``[roll, pitch, yaw]`` (deg), the same for all runs.
+    """
+
+    name: str = "custom"
+    initial_attitude_deg: Any = None
+    random_starts: int = 0
+    random_range_deg: float = 30.0
+    seed: int = 0
+    arm_length: Any = None
+    combine: str = "product"
+    duration_s: float = 10.0
+    desired_attitude_deg: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+SCENARIOS: dict[str, ScenarioConfig] = {
+    # Fig. 8/9: PPO vs PPO-DWC from [-30, -20, -10] deg, 10 s.
+    "tracking": ScenarioConfig(
+        name="tracking", initial_attitude_deg=[[-30.0, -20.0, -10.0]], duration_s=10.0
+    ),
+    # Figs. 10/11, robustness case I: 12 arm lengths 0.1 ... 1.2 m, 10 s.
+    "robustness_size": ScenarioConfig(
+        name="robustness_size",
+        initial_attitude_deg=[[-15.0, -10.0, -10.0]],
+        arm_length=[round(0.1 * k, 1) for k in range(1, 13)],
+        duration_s=10.0,
+    ),
+    # Fig. 12, robustness case II: 20 seeded random starts in +-30 deg, 10 s.
+    "robustness_init": ScenarioConfig(
+        name="robustness_init", random_starts=20, random_range_deg=30.0, seed=0, duration_s=10.0
+    ),
+    # Fig. 15/16: stability test from [-30, -30, -30] deg, 8 s.
+    "stability": ScenarioConfig(
+        name="stability", initial_attitude_deg=[[-30.0, -30.0, -30.0]], duration_s=8.0
+    ),
+    # Fig. 19: worst case, L = 1.5 m from [-40, -40, -40] deg, 10 s.
+    "worst_case": ScenarioConfig(
+        name="worst_case",
+        initial_attitude_deg=[[-40.0, -40.0, -40.0]],
+        arm_length=[1.5],
+        duration_s=10.0,
+    ),
+    # Robustness map (not in the paper): 15 arm lengths x 8 start magnitudes.
+    "robustness_grid": ScenarioConfig(
+        name="robustness_grid",
+        initial_attitude_deg=[[-5.0 * k, -5.0 * k, -5.0 * k] for k in range(1, 9)],
+        arm_length=[round(0.1 * k, 1) for k in range(1, 16)],
+        duration_s=10.0,
+    ),
+}
+
+
+def get_scenario(name: str) -> ScenarioConfig:
+    """A copy of a built-in scenario by name."""
+    try:
+        return ScenarioConfig(**SCENARIOS[name].to_dict())
+    except KeyError:
+        raise ScenarioError(
+            f"unknown scenario {name!r}; expected one of {sorted(SCENARIOS)}"
+        ) from None
+
+
+def _finite(x: Any) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _angles(value: Any, key: str, limit_deg: float) -> NDArray[np.float64]:
+    rows = value
+    if isinstance(rows, list | tuple) and len(rows) == 3 and all(_finite(x) for x in rows):
+        rows = [rows]
+    ok = isinstance(rows, list | tuple) and all(
+        isinstance(r, list | tuple) and len(r) == 3 and all(_finite(x) for x in r) for r in rows
+    )
+    if not ok:
+        raise ScenarioError(
+            f"scenario.{key}={value!r} is invalid: expected [roll, pitch, yaw] or a list of "
+            f"such triples of finite numbers in degrees, e.g. [[-30,-20,-10],[10,0,5]]"
+        )
+    a = np.array(rows, dtype=np.float64).reshape(-1, 3)
+    if (np.abs(a) >= limit_deg).any():
+        raise ScenarioError(
+            f"scenario.{key}={value!r} is invalid: every angle must lie strictly inside the "
+            f"+-{limit_deg:g} deg flight envelope"
+        )
+    return a
+
+
+def initial_attitudes(sc: ScenarioConfig, limit_deg: float = 45.0) -> NDArray[np.float64]:
+    """``(S, 3)`` starts in deg: the explicit ones, then ``random_starts`` seeded draws."""
+    parts = []
+    if sc.initial_attitude_deg is not None:
+        parts.append(_angles(sc.initial_attitude_deg, "initial_attitude_deg", limit_deg))
+    n = sc.random_starts
+    if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+        raise ScenarioError(f"scenario.random_starts={n!r} is invalid: expected an int >= 0")
+    if n:
+        r = sc.random_range_deg
+        if not (_finite(r) and 0 <= r < limit_deg):
+            raise ScenarioError(
+                f"scenario.random_range_deg={r!r} is invalid: expected 0 <= range < {limit_deg:g}"
+            )
+        rng = np.random.default_rng(sc.seed)
+        parts.append(rng.uniform(-r, r, size=(n, 3)))
+    if not parts:
+        raise ScenarioError(
+            f"scenario {sc.name!r} has no starts: set scenario.initial_attitude_deg "
+            "(e.g. [[-30,-20,-10]]) or scenario.random_starts > 0"
+        )
+    return np.concatenate(parts, axis=0)
+
+
+def arm_lengths(sc: ScenarioConfig, default: float) -> NDArray[np.float64]:
+    """``(A,)`` arm lengths in m (``default`` where the scenario gives none)."""
+    value = sc.arm_length
+    if value is None:
+        value = [default]
+    elif _finite(value):
+        value = [value]
+    ok = isinstance(value, list | tuple) and len(value) > 0 and all(_finite(x) for x in value)
+    if not ok or any(x <= 0 for x in value):
+        raise ScenarioError(
+            f"scenario.arm_length={sc.arm_length!r} is invalid: expected a number or a "
+            "non-empty list of finite arm lengths > 0 in metres, e.g. [0.31, 0.6]"
+        )
+    return np.array(value, dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class ScenarioRuns:
+    """A scenario expanded to R runs.
+
+    Attributes:
+        initial_attitude_deg: ``(R, 3)`` deg.
+        arm_length: ``(R,)`` m.
+        desired_attitude_deg: ``(3,)`` deg.
+        num_steps: control steps per run.
+    """
+
+    initial_attitude_deg: NDArray[np.float64]
+    arm_length: NDArray[np.float64]
+    desired_attitude_deg: NDArray[np.float64]
+    num_steps: int
+
+    @property
+    def num_runs(self) -> int:
+        return int(self.arm_length.shape[0])
+
+
+def expand(
+    sc: ScenarioConfig, dt: float, default_arm_length: float, limit_deg: float = 45.0
+) -> ScenarioRuns:
+    """Validate a scenario and expand it to runs; raises :class:`ScenarioError`.
+
+    Args:
+        sc: the scenario.
+        dt: control step (s).
+        default_arm_length: the env's arm length (m), used where the scenario has none.
+        limit_deg: flight-envelope half-width (deg).
+    """
+    starts = initial_attitudes(sc, limit_deg)
+    arms = arm_lengths(sc, default_arm_length)
+    desired = _angles(sc.desired_attitude_deg, "desired_attitude_deg", limit_deg)
+    if desired.shape[0] != 1:
+        raise ScenarioError(
+            f"scenario.desired_attitude_deg={sc.desired_attitude_deg!r} is invalid: expected "
+            "one [roll, pitch, yaw] triple in degrees"
+        )
+    if not (_finite(sc.duration_s) and sc.duration_s >= dt):
+        raise ScenarioError(
+            f"scenario.duration_s={sc.duration_s!r} is invalid: expected a number >= dt={dt:g} s"
+        )
+    if sc.combine == "product":
+        s_idx, a_idx = np.divmod(np.arange(len(starts) * len(arms)), len(arms))
+    elif sc.combine == "zip":
+        if len(starts) != len(arms) and 1 not in (len(starts), len(arms)):
+            raise ScenarioError(
+                f"scenario.combine=zip needs as many starts as arm lengths (or one of either), "
+                f"got {len(starts)} starts and {len(arms)} arm lengths"
+            )
+        r = max(len(starts), len(arms))
+        s_idx = np.arange(r) % len(starts)
+        a_idx = np.arange(r) % len(arms)
+    else:
+        raise ScenarioError(
+            f"scenario.combine={sc.combine!r} is invalid: expected one of {COMBINE}"
+        )
+    return ScenarioRuns(
+        initial_attitude_deg=starts[s_idx],
+        arm_length=arms[a_idx],
+        desired_attitude_deg=desired[0],
+        num_steps=max(1, round(sc.duration_s / dt)),
+    )

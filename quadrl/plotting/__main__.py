@@ -1,0 +1,61 @@
+"""Figures from saved evaluation and training outputs.
+
+Examples::
+
+    python -m quadrl.plotting responses outputs/eval/A outputs/eval/B -o fig8.png
+    python -m quadrl.plotting mae outputs/eval/A outputs/eval/B -o fig9.png
+    python -m quadrl.plotting arm outputs/eval/pid outputs/eval/ppo -o fig11.png
+    python -m quadrl.plotting map outputs/eval/pd outputs/eval/ppo -o map.png
+    python -m quadrl.plotting training multirun/2026-01-01/12-00-00 -o fig6_7.png
+
+Evaluation paths are eval output dirs (or their ``summary.json`` / ``trajectories.npz``);
+training paths are run dirs or sweep dirs, grouped by the variant in their ``config.yaml``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from quadrl import plotting
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m quadrl.plotting",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("kind", choices=("responses", "mae", "arm", "map", "training"))
+    parser.add_argument("paths", nargs="+", type=Path)
+    parser.add_argument("-o", "--out", type=Path, required=True, help="PNG file to write")
+    parser.add_argument("--group", type=int, default=50, help="training: block size")
+    parser.add_argument(
+        "--metrics",
+        nargs="+",
+        default=["loss_critic", "return_mean"],
+        help="training: scalar names",
+    )
+    args = parser.parse_args(argv)
+    try:
+        if args.kind == "responses":
+            out = plotting.plot_attitude_responses(args.paths, args.out)
+        elif args.kind == "mae":
+            out = plotting.plot_mae_bars(args.paths, args.out)
+        elif args.kind == "arm":
+            out = plotting.plot_error_vs_arm_length(args.paths, args.out)
+        elif args.kind == "map":
+            out = plotting.plot_robustness_map(args.paths, args.out)
+        else:
+            runs = plotting.group_runs_by_variant(args.paths)
+            out = plotting.plot_training_curves(runs, args.out, args.metrics, args.group)
+    except (FileNotFoundError, ValueError, KeyError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    print(out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,180 @@
+"""Training curves averaged over seeds with +-std bands (Figs. 6, 7, 13, 14, 17, 18), read
+from the CSV scalars of training runs (``<run_dir>/logs/train/scalars/<name>.csv``, lines
+``step,value`` with step = collected frames)."""
+
+from __future__ import annotations
+
+import csv
+import logging
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from quadrl.plotting._common import colour_map, new_figure, save
+
+logger = logging.getLogger(__name__)
+
+METRIC_LABELS = {
+    "loss_critic": "average value loss",
+    "return_mean": "average accumulated reward",
+    "episode_length_mean": "episode length [steps]",
+    "fps": "frames per second [1/s]",
+}
+
+
+def scalar_path(run_dir: str | Path, name: str) -> Path:
+    """``<run_dir>/logs/train/scalars/<name>.csv``, else the first ``logs/*/scalars`` match."""
+    run_dir = Path(run_dir)
+    path = run_dir / "logs" / "train" / "scalars" / f"{name}.csv"
+    if path.is_file():
+        return path
+    found = sorted(run_dir.glob(f"logs/*/scalars/{name}.csv"))
+    if not found:
+        raise FileNotFoundError(f"no scalar {name!r} under {run_dir}/logs/*/scalars/")
+    return found[0]
+
+
+def read_scalars(run_dir: str | Path, name: str) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(steps, values)`` of one scalar, sorted by step; for a step logged twice (a
+    resumed run) the last value wins.
+
+    Returns:
+        two ``(n,)`` float64 arrays.
+    """
+    by_step: dict[float, float] = {}
+    with scalar_path(run_dir, name).open() as f:
+        for row in csv.reader(f):
+            if len(row) >= 2:
+                try:
+                    by_step[float(row[0])] = float(row[1])
+                except ValueError:  # a header line
+                    continue
+    steps = np.array(sorted(by_step), dtype=np.float64)
+    return steps, np.array([by_step[s] for s in steps], dtype=np.float64)
+
+
+def block_mean(
+    steps: NDArray[np.float64], values: NDArray[np.float64], group: int = 50
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Means of consecutive blocks of ``group`` points (the paper's "average value of each
+    50 groups of data"); a trailing partial block is kept. ``group=1`` leaves the data as
+    is. The x of a block is the mean of its steps.
+
+    Returns:
+        ``(ceil(n / group),)`` steps and values.
+    """
+    if group < 1:
+        raise ValueError(f"group must be >= 1, got {group!r}")
+    n = len(values)
+    idx = np.arange(n) // group
+    count = np.bincount(idx)
+    return np.bincount(idx, steps) / count, np.bincount(idx, values) / count
+
+
+@dataclass(frozen=True)
+class Curve:
+    """One variant's curve: ``mean``/``std`` over ``n_seeds`` runs at ``steps`` (frames)."""
+
+    steps: NDArray[np.float64]
+    mean: NDArray[np.float64]
+    std: NDArray[np.float64]
+    n_seeds: int
+
+
+def seed_average(run_dirs: Sequence[str | Path], name: str, group: int = 50) -> Curve:
+    """Mean and sample std across runs of one scalar, in blocks of ``group`` points.
+
+    Runs are first put on a common step grid: the union of their logged steps inside the
+    range that every run covers, each run linearly interpolated onto it (exact for runs of
+    one config that log at the same steps; needed for scalars such as ``return_mean`` that
+    are logged only when episodes end). Then :func:`block_mean` of the grid, then the
+    statistics across runs. The std of a single run is 0.
+    """
+    series = [read_scalars(d, name) for d in run_dirs]
+    if not series:
+        raise ValueError(f"no runs given for scalar {name!r}")
+    empty = [str(d) for d, (x, _) in zip(run_dirs, series, strict=True) if len(x) == 0]
+    if empty:
+        raise ValueError(f"scalar {name!r} is empty in {empty}")
+    lo = max(x[0] for x, _ in series)
+    hi = min(x[-1] for x, _ in series)
+    if lo > hi:
+        raise ValueError(f"the runs' {name!r} logs do not overlap in steps: {lo} > {hi}")
+    grid = np.unique(np.concatenate([x[(x >= lo) & (x <= hi)] for x, _ in series]))
+    ys = np.stack([block_mean(grid, np.interp(grid, x, y), group)[1] for x, y in series])
+    steps = block_mean(grid, grid, group)[0]
+    std = ys.std(axis=0, ddof=1) if len(ys) > 1 else np.zeros_like(steps)
+    return Curve(steps, ys.mean(axis=0), std, len(ys))
+
+
+def group_runs_by_variant(paths: Sequence[str | Path]) -> dict[str, list[Path]]:
+    """Training run dirs grouped by their trained variant (e.g. ``ppo_dwc_pd-param_iii``).
+
+    A path is a run dir (holding ``config.yaml``) or a sweep dir (its sub-dirs with a
+    ``config.yaml`` are taken). The variant is read from ``config.yaml``
+    (:attr:`quadrl.config.TrainConfig.variant`).
+    """
+    from omegaconf import OmegaConf
+
+    from quadrl.config import TrainConfig
+
+    out: dict[str, list[Path]] = {}
+    for p in map(Path, paths):
+        runs = (
+            [p]
+            if (p / "config.yaml").is_file()
+            else sorted(q.parent for q in p.glob("*/config.yaml"))
+        )
+        if not runs:
+            raise FileNotFoundError(f"{p} is neither a training run dir nor a sweep dir")
+        for run in runs:
+            merged = OmegaConf.merge(
+                OmegaConf.structured(TrainConfig), OmegaConf.load(run / "config.yaml")
+            )
+            cfg = OmegaConf.to_object(merged)
+            assert isinstance(cfg, TrainConfig)
+            out.setdefault(cfg.variant, []).append(run)
+    return out
+
+
+def plot_training_curves(
+    runs: Mapping[str, Sequence[str | Path]],
+    out: str | Path,
+    metrics: Sequence[str] = ("loss_critic", "return_mean"),
+    group: int = 50,
+    title: str | None = None,
+) -> Path:
+    """Mean +- std over seeds of training scalars against collected frames, one panel per
+    metric and one line per variant (Figs. 6/7: ``loss_critic`` = the paper's value loss,
+    ``return_mean`` = its accumulated reward).
+
+    Args:
+        runs: run dirs by variant name (see :func:`group_runs_by_variant`).
+        out: PNG path.
+        metrics: scalar names.
+        group: block size of :func:`block_mean` (the paper: 50).
+        title: figure title.
+
+    Returns:
+        ``out``.
+    """
+    if not runs:
+        raise ValueError("plot_training_curves needs at least one variant")
+    colours = colour_map(list(runs))
+    fig = new_figure(5.5 * len(metrics), 4.0)
+    axes = np.atleast_1d(fig.subplots(1, len(metrics), squeeze=False)[0])
+    for ax, name in zip(axes, metrics, strict=True):
+        for variant, dirs in runs.items():
+            c = seed_average(dirs, name, group)
+            col = colours[variant]
+            ax.plot(c.steps, c.mean, color=col, label=f"{variant} (n={c.n_seeds})")
+            ax.fill_between(c.steps, c.mean - c.std, c.mean + c.std, color=col, alpha=0.2)
+        ax.set_xlabel("collected frames")
+        ax.set_ylabel(METRIC_LABELS.get(name, name))
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(title or f"mean +- std over seeds, blocks of {group} log points")
+    return save(fig, out)

@@ -1,0 +1,52 @@
+"""Tiny training checkpoints for the evaluation tests (the payload keys load_policy reads)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+from quadrl.config import SasConfig, TrainConfig
+from quadrl.controllers.laws import get_preset
+from quadrl.models import build_actor
+from quadrl.training.factory import make_env, model_kwargs
+
+
+def write_checkpoint(path: Path, sas: str = "param_iii", seed: int = 0, scale: float = 1.0) -> Path:
+    """A freshly built actor saved like a training checkpoint; ``scale`` multiplies the
+    last layer so that the policy's residual is not negligible."""
+    if sas == "none":
+        sas_cfg = SasConfig()
+    else:
+        g = get_preset(sas)
+        sas_cfg = SasConfig(name=sas, k_p=list(g.k_p), k_d=list(g.k_d))
+    cfg = TrainConfig(sas=sas_cfg)
+    env = make_env(cfg.env, cfg.sas, num_envs=1, track_returns=False)
+    torch.manual_seed(seed)
+    actor = build_actor(env.action_spec, **model_kwargs(cfg.model))
+    with torch.no_grad():
+        for net in actor.module[0].module.nets:
+            net[-1].weight.mul_(scale)
+    payload = {
+        "config": OmegaConf.to_container(OmegaConf.structured(cfg)),
+        "actor": actor.state_dict(),
+        "loss": {},
+        "frames": 123,
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(payload, path)
+    return path
+
+
+@pytest.fixture(scope="session")
+def checkpoint_pd(tmp_path_factory) -> Path:
+    """PPO-PD (param_iii) policy with a visible residual."""
+    return write_checkpoint(tmp_path_factory.mktemp("ckpt_pd") / "checkpoint.pt", scale=20.0)
+
+
+@pytest.fixture(scope="session")
+def checkpoint_raw(tmp_path_factory) -> Path:
+    """A policy without SAS (it commands the throttles directly)."""
+    return write_checkpoint(tmp_path_factory.mktemp("ckpt_raw") / "checkpoint.pt", sas="none")
