@@ -44,6 +44,9 @@ def main(cfg: DictConfig) -> None:
         f"\n{summary['variant']}: {summary['frames']} frames in {summary['wall_time_s']:.1f} s "
         f"({summary['fps'] or 0:.0f} frames/s), final mean return {summary['final_return_mean']}"
     )
+    offline = sorted(run_dir.glob("wandb/offline-run-*"))
+    if offline:
+        print(f"offline wandb run: {offline[-1]} (upload later: wandb sync {offline[-1]})")
     report = summary.get("evaluation")
     if isinstance(report, str):
         print(report)

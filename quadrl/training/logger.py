@@ -52,6 +52,8 @@ class RunLogger:
             mode = cfg.mode
             if os.environ.get("WANDB_MODE") == "disabled":
                 mode = "disabled"  # tests and CI: never touch wandb's files or network
+            import wandb
+
             wandb_id = wandb_id or uuid.uuid4().hex[:8]
             self.loggers.append(
                 WandbLogger(
@@ -62,6 +64,7 @@ class RunLogger:
                     mode=mode,
                     config=config,
                     log_env_packages=False,
+                    settings=wandb.Settings(silent=True, console="off"),
                 )
             )
             self.wandb_id = wandb_id
