@@ -132,6 +132,9 @@ def train(
                        {**(config_container or {}), "variant": cfg.variant}, wandb_id)
     ckpt_path = run_dir / CHECKPOINT_NAME
     history: list[dict[str, float]] = []
+    episodes = EpisodeWindow(cfg.env.num_envs)
+    if payload is not None:
+        episodes.returns, episodes.lengths, episodes.crashed = payload["episodes"]
     start_time, start_frames = time.perf_counter(), frames
     bar = tqdm(total=n_iters * fpb, initial=frames, unit="frames", disable=not cfg.progress,
                dynamic_ncols=True)
@@ -144,7 +147,8 @@ def train(
             stats = _update(cfg, batch, advantage, loss_module, optim, replay, reuse)
             iteration += 1
             frames += batch.numel()
-            stats.update(_episode_stats(batch))
+            stats["episodes"] = float(episodes.add(batch))
+            stats.update(episodes.stats())
             elapsed = time.perf_counter() - start_time
             stats.update(
                 iteration=iteration,
@@ -165,7 +169,7 @@ def train(
                 save_checkpoint(
                     ckpt_path,
                     _payload(cfg, config_container, loss_module, optim, collector, env,
-                             actor, iteration, frames, logger.wandb_id),
+                             actor, iteration, frames, logger.wandb_id, episodes),
                 )
             if stop:
                 break
@@ -226,23 +230,47 @@ def _update(
     return stats
 
 
-def _episode_stats(batch) -> dict[str, float]:
-    done = batch.get(("next", "done")).squeeze(-1)
-    if not bool(done.any()):
-        return {}
-    ret = batch.get(("next", "episode_reward")).squeeze(-1)[done]
-    length = batch.get(("next", "step_count")).squeeze(-1)[done].float()
-    crashed = batch.get(("next", "terminated")).squeeze(-1)[done].float()
-    return {
-        "return_mean": float(ret.mean()),
-        "episode_length_mean": float(length.mean()),
-        "crash_fraction": float(crashed.mean()),
-        "episodes": float(done.sum()),
-    }
+class EpisodeWindow:
+    """Statistics of the most recent ``size`` finished episodes.
+
+    Episodes of a batched env end in waves (all truncate together) with crashes trickling
+    in between, so a per-iteration mean swings between "all episodes" and "a few crashes";
+    a window over the last ``size`` episodes (default: one per env) gives a steady curve.
+    """
+
+    def __init__(self, size: int) -> None:
+        self.size = size
+        self.returns = torch.empty(0)
+        self.lengths = torch.empty(0)
+        self.crashed = torch.empty(0)
+
+    def add(self, batch) -> int:
+        done = batch.get(("next", "done")).squeeze(-1)
+        if not bool(done.any()):
+            return 0
+        # time-major order so that the window keeps the most recent episodes
+        done_t = done.transpose(0, 1)
+
+        def pick(key):
+            return batch.get(("next", key)).squeeze(-1).transpose(0, 1)[done_t].float().cpu()
+
+        self.returns = torch.cat((self.returns, pick("episode_reward")))[-self.size :]
+        self.lengths = torch.cat((self.lengths, pick("step_count")))[-self.size :]
+        self.crashed = torch.cat((self.crashed, pick("terminated")))[-self.size :]
+        return int(done.sum())
+
+    def stats(self) -> dict[str, float]:
+        if self.returns.numel() == 0:
+            return {}
+        return {
+            "return_mean": float(self.returns.mean()),
+            "episode_length_mean": float(self.lengths.mean()),
+            "crash_fraction": float(self.crashed.mean()),
+        }
 
 
 def _payload(cfg, config_container, loss_module, optim, collector, env, actor, iteration,
-             frames, wandb_id) -> dict[str, Any]:
+             frames, wandb_id, episodes: EpisodeWindow) -> dict[str, Any]:
     base = env.base_env
     return {
         "config": config_container if config_container is not None else _asdict(cfg),
@@ -259,6 +287,7 @@ def _payload(cfg, config_container, loss_module, optim, collector, env, actor, i
         "env_params": {k: v.clone() for k, v in base._param_tensors.items()},
         "env_rng": base._generator.get_state(),
         "torch_rng": torch.get_rng_state(),
+        "episodes": (episodes.returns, episodes.lengths, episodes.crashed),
         "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None,
     }
 
