@@ -18,7 +18,8 @@ from quadrl.dynamics.params import ParamValue, QuadrotorParams
 def _as(value: ParamValue, device: torch.device | str, dtype: torch.dtype) -> ParamValue:
     if isinstance(value, torch.Tensor):
         return value.to(device=device, dtype=dtype)
-    return float(value)
+    # a Python float would enter float32 kernels in double precision: round it like a tensor
+    return float(torch.tensor(float(value), dtype=dtype))
 
 
 @dataclass(frozen=True)
@@ -48,6 +49,12 @@ class DynamicsCoefficients:
         device: torch.device | str = "cpu",
         dtype: torch.dtype = torch.float32,
     ) -> DynamicsCoefficients:
+        # Fold in float64 whatever the inputs, then round once to ``dtype``: a value given
+        # as a float or as a per-env tensor must give the same coefficient bit for bit.
+        p = p.replace(**{
+            k: getattr(p, k).double() for k in QuadrotorParams.physical_fields()
+            if isinstance(getattr(p, k), torch.Tensor)
+        })
         w2 = p.omega_max**2
         ix, iy, iz = p.inertia_x, p.inertia_y, p.inertia_z
         values = {
@@ -109,12 +116,13 @@ def integrate(
             attitude = attitude + h * rates
             rates = rates + h * acc
         elif integrator == "rk4":
+            # stage rates respect the clamp too, so a saturated axis turns at the limit
             k1a, k1r = rates, angular_acceleration(rates, throttle, c)
-            r2 = rates + 0.5 * h * k1r
+            r2 = (rates + 0.5 * h * k1r).clamp(-rate_limit, rate_limit)
             k2r = angular_acceleration(r2, throttle, c)
-            r3 = rates + 0.5 * h * k2r
+            r3 = (rates + 0.5 * h * k2r).clamp(-rate_limit, rate_limit)
             k3r = angular_acceleration(r3, throttle, c)
-            r4 = rates + h * k3r
+            r4 = (rates + h * k3r).clamp(-rate_limit, rate_limit)
             k4r = angular_acceleration(r4, throttle, c)
             attitude = attitude + (h / 6.0) * (k1a + 2.0 * r2 + 2.0 * r3 + r4)
             rates = rates + (h / 6.0) * (k1r + 2.0 * k2r + 2.0 * k3r + k4r)

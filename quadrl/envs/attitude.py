@@ -149,14 +149,15 @@ class QuadrotorAttitudeEnv(EnvBase):
 
     # ------------------------------------------------------------------ setup helpers
     def _per_env(self, value: float | torch.Tensor) -> torch.Tensor:
-        t = torch.as_tensor(value, dtype=self.state_dtype, device=self.device)
+        # float64 storage: coefficients are folded in float64 and rounded once
+        t = torch.as_tensor(value, dtype=torch.float64, device=self.device)
         return t.expand(self.num_envs).clone() if t.ndim == 0 else t.clone()
 
     def _refresh_coefficients(self) -> None:
         p = self.params.replace(**self._param_tensors) if self._varies() else self.params
         self.coefficients = DynamicsCoefficients.from_params(p, self.device, self.state_dtype)
-        self.total_lift = self._param_tensors["total_lift"]
-        self.arm_length = self._param_tensors["arm_length"]
+        self.total_lift = self._param_tensors["total_lift"].to(self.state_dtype)
+        self.arm_length = self._param_tensors["arm_length"].to(self.state_dtype)
 
     def _varies(self) -> bool:
         return bool(self.randomize) or self.params.batch_size is not None
@@ -231,7 +232,7 @@ class QuadrotorAttitudeEnv(EnvBase):
         if self.randomize:
             for name, (low, high) in self.randomize.items():
                 u = torch.rand(n, generator=self._generator, device=self.device, dtype=self.state_dtype)
-                draw = low + (high - low) * u
+                draw = low + (high - low) * u.double()
                 cur = self._param_tensors[name]
                 self._param_tensors[name] = draw if mask is None else torch.where(mask, draw, cur)
             self._refresh_coefficients()

@@ -65,6 +65,11 @@ class StabilityAugmentationTransform(Transform):
 
     def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
         residual = tensordict.get("action")
+        expected = (*tensordict.batch_size, 4)
+        if residual.shape != expected:  # a (N, 1) residual must not broadcast to all rotors
+            raise ValueError(
+                f"residual action must have shape {expected}, got {tuple(residual.shape)}"
+            )
         applied = (self.augment(tensordict) + residual).clamp(0.0, 1.0)  # Eq. 14
         tensordict.set("action", applied)
         return tensordict

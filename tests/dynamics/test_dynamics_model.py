@@ -127,7 +127,9 @@ def test_all_terms_together_match_eq3():
     g = torch.Generator().manual_seed(0)
     rates = (torch.rand(64, 3, generator=g, dtype=torch.float64) - 0.5) * 8.0
     throttle = torch.rand(64, 4, generator=g, dtype=torch.float64)
-    out = angular_acceleration(rates, throttle, DynamicsCoefficients.from_params(P, dtype=rates.dtype))
+    out = angular_acceleration(
+        rates, throttle, DynamicsCoefficients.from_params(P, dtype=rates.dtype)
+    )
     expected = torch.tensor(
         [eq3(r.tolist(), a.tolist(), P) for r, a in zip(rates, throttle, strict=True)],
         dtype=torch.float64,

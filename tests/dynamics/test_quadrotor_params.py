@@ -46,7 +46,9 @@ def test_non_positive_inertia_raises(field, value):
 
 
 def test_non_positive_inertia_in_a_per_env_tensor_raises():
-    with pytest.raises(ValueError, match=re.escape("inertia_y must be > 0.0, got tensor([ 0.0080, -0.0010])")):
+    with pytest.raises(
+        ValueError, match=re.escape("inertia_y must be > 0.0, got tensor([ 0.0080, -0.0010])")
+    ):
         QuadrotorParams(inertia_y=torch.tensor([0.008, -0.001]))
 
 
@@ -61,7 +63,9 @@ def test_tensor_dt_raises():
         QuadrotorParams(dt=torch.tensor(0.02))
 
 
-@pytest.mark.parametrize("field", ["arm_length", "thrust_coeff", "rotor_inertia", "drag_z", "omega_max"])
+@pytest.mark.parametrize(
+    "field", ["arm_length", "thrust_coeff", "rotor_inertia", "drag_z", "omega_max"]
+)
 def test_nan_raises(field):
     with pytest.raises(ValueError, match=rf"{field} must be finite, got nan"):
         QuadrotorParams(**{field: math.nan})
@@ -71,7 +75,10 @@ def test_nan_raises(field):
 
 @pytest.mark.parametrize("shape", [(2, 3), (1, 1), (4, 1)])
 def test_wrong_tensor_shape_raises(shape):
-    with pytest.raises(ValueError, match=re.escape(f"arm_length must be a scalar or a (N,) tensor, got shape {shape}")):
+    with pytest.raises(
+        ValueError,
+        match=re.escape(f"arm_length must be a scalar or a (N,) tensor, got shape {shape}"),
+    ):
         QuadrotorParams(arm_length=torch.full(shape, 0.3))
 
 
