@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -83,9 +84,17 @@ def pd_torque(error: Tensor, rates: Tensor, gains: PDGains) -> Tensor:
         error: ``(*B, 3)`` attitude minus desired attitude (rad).
         rates: ``(*B, 3)`` angular rates (rad/s).
     """
-    k_p = torch.tensor(gains.k_p, device=error.device, dtype=error.dtype)
-    k_d = torch.tensor(gains.k_d, device=error.device, dtype=error.dtype)
+    k_p, k_d = _gain_tensors(gains, error.device, error.dtype)
     return k_p * error + k_d * rates  # Eq. 16 (sign: docs/deviations.md)
+
+
+@functools.lru_cache(maxsize=64)
+def _gain_tensors(gains: PDGains, device: torch.device, dtype: torch.dtype) -> tuple[Tensor, Tensor]:
+    # built once per (gains, device, dtype): torch.tensor() on every step costs more than the law
+    return (
+        torch.tensor(gains.k_p, device=device, dtype=dtype),
+        torch.tensor(gains.k_d, device=device, dtype=dtype),
+    )
 
 
 def pd_throttle(

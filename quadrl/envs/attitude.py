@@ -143,6 +143,12 @@ class QuadrotorAttitudeEnv(EnvBase):
         ) + self.beta * 3.0 * self.params.rate_limit**2
         self.termination_penalty = termination_penalty
 
+        # observation = [error, rates] * scale: normalised by the envelope and the rate limit
+        self._obs_scale = torch.tensor(
+            [1.0 / self.params.angle_limit] * 3 + [1.0 / self.params.rate_limit] * 3,
+            dtype=dtype,
+            device=self.device,
+        )
         self._generator = torch.Generator(device=self.device)
         self._set_seed(seed)
         self._make_specs()
@@ -262,13 +268,7 @@ class QuadrotorAttitudeEnv(EnvBase):
     def _observe(
         self, attitude: torch.Tensor, rates: torch.Tensor, desired: torch.Tensor
     ) -> dict[str, torch.Tensor]:
-        obs = torch.cat(
-            (
-                (attitude - desired) / self.params.angle_limit,
-                rates / self.params.rate_limit,
-            ),
-            dim=-1,
-        )
+        obs = torch.cat((attitude - desired, rates), dim=-1) * self._obs_scale
         return {
             keys.OBSERVATION: obs,
             keys.ATTITUDE: attitude,
@@ -279,7 +279,10 @@ class QuadrotorAttitudeEnv(EnvBase):
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = tensordict.get("action")
-        if self.validate_actions:
+        # one reduction (NaN and inf survive a sum); the slow path names the bad envs
+        if self.validate_actions and (
+            action.shape != (self.num_envs, 4) or not bool(torch.isfinite(action.sum()))
+        ):
             self._check_action(action)
         throttle = action.clamp(0.0, 1.0)  # actuator saturation
         p = self.params
@@ -295,16 +298,22 @@ class QuadrotorAttitudeEnv(EnvBase):
         )
         desired = tensordict.get(keys.DESIRED_ATTITUDE)
         error = attitude - desired
-        reward = -(self.alpha * error.norm(dim=-1, keepdim=True)) - self.beta * (
-            rates.square().sum(-1, keepdim=True)
-        )  # Eq. 18
+        reward = rates.square().sum(-1, keepdim=True).mul_(-self.beta)
+        reward.sub_(error.norm(dim=-1, keepdim=True), alpha=self.alpha)  # Eq. 18
         step_count = tensordict.get(keys.STEP_COUNT) + 1
-        terminated = (attitude.abs() > p.angle_limit).any(-1, keepdim=True)
+        terminated = attitude.abs().amax(-1, keepdim=True) > p.angle_limit
         truncated = step_count >= self.max_steps
-        reward = reward - terminated * self._penalty(step_count)
-        return TensorDict(
+        # on CPU one reduction is cheaper than the penalty's four ops; on CUDA avoid the sync
+        if self.device.type != "cpu" or bool(terminated.any()):
+            reward = reward - terminated * self._penalty(step_count)
+        obs = torch.cat((error, rates), dim=-1).mul_(self._obs_scale)
+        return TensorDict._new_unsafe(
             {
-                **self._observe(attitude, rates, desired),
+                keys.OBSERVATION: obs,
+                keys.ATTITUDE: attitude,
+                keys.RATES: rates,
+                keys.DESIRED_ATTITUDE: desired,
+                keys.ARM_LENGTH: tensordict.get(keys.ARM_LENGTH),  # changes only at reset
                 keys.STEP_COUNT: step_count,
                 keys.APPLIED_ACTION: throttle,
                 "reward": reward,

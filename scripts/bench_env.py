@@ -1,0 +1,591 @@
+"""Throughput of the quadrotor attitude env, in env-steps per second.
+
+Measures (a) the raw dynamics (``quadrl.dynamics.integrate`` in a Python loop), (b) the bare
+``QuadrotorAttitudeEnv`` and (c) the SAS-wrapped env through ``env.rollout(n_steps,
+policy=<fixed action>, break_when_any_done=False)``, optionally (d) ``torch.compile`` of the
+dynamics step, and, with ``--fast``, the same rollouts with the speed-ups proposed in
+``docs/benchmarks.md`` monkeypatched in (the library files are not touched). ``--breakdown``
+times the pieces of one SAS step and ``--profile`` groups a cProfile of a SAS rollout by
+package, to show where the time of a step goes.
+
+Usage:
+    python scripts/bench_env.py --threads 1 --compile --fast --breakdown --profile \
+        --write docs/benchmarks.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import cProfile
+import math
+import os
+import platform
+import pstats
+import statistics
+import sys
+import time
+from collections import defaultdict
+from collections.abc import Callable, Iterator
+from unittest import mock
+
+import tensordict
+import torch
+import torchrl
+from tensordict import TensorDict, TensorDictBase
+from torchrl.collectors import Collector
+from torchrl.envs import TransformedEnv
+from torchrl.envs.utils import step_mdp
+
+from quadrl import keys
+from quadrl.controllers import get_preset
+from quadrl.dynamics import integrate
+from quadrl.envs import QuadrotorAttitudeEnv
+from quadrl.transforms import StabilityAugmentationTransform
+
+SECTION = "## Environment throughput"
+BEGIN, END = "<!-- bench_env.py: begin -->", "<!-- bench_env.py: end -->"
+DEFAULT_STEPS = {1: 2000, 256: 1000, 4096: 300, 65536: 40}
+
+
+# ---------------------------------------------------------------- timing helpers
+def time_runs(fn: Callable[[], object], repeats: int) -> list[float]:
+    fn()  # warm-up (allocator, lazy init, compilation)
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return out
+
+
+def rate(n_envs: int, steps: int, seconds: list[float]) -> tuple[float, float]:
+    """(best, median) env-steps/s."""
+    per = [n_envs * steps / s for s in seconds]
+    return max(per), statistics.median(per)
+
+
+def fixed_policy(action: torch.Tensor) -> Callable[[TensorDictBase], TensorDictBase]:
+    def policy(td: TensorDictBase) -> TensorDictBase:  # TorchRL calls it with the td
+        return td.set("action", action)
+
+    return policy
+
+
+# ---------------------------------------------------------------- the measured things
+def make_env(n: int, sas: bool, **kwargs) -> QuadrotorAttitudeEnv | TransformedEnv:
+    env = QuadrotorAttitudeEnv(n, seed=0, **kwargs)
+    return TransformedEnv(env, StabilityAugmentationTransform("param_iii")) if sas else env
+
+
+def bench_raw(n: int, steps: int, repeats: int, compiled: bool = False):
+    env = QuadrotorAttitudeEnv(n, seed=0)
+    c, p = env.coefficients, env.params
+    throttle = torch.full((n, 4), 0.5)
+    step = integrate
+    if compiled:
+        step = torch.compile(integrate, dynamic=False)
+    att0 = torch.deg2rad(torch.full((n, 3), -30.0))
+
+    def run():
+        att, rates = att0, torch.zeros(n, 3)
+        for _ in range(steps):
+            att, rates = step(att, rates, throttle, c, p.dt, p.rate_limit)
+
+    t0 = time.perf_counter()
+    run()  # includes compilation when compiled
+    first = time.perf_counter() - t0
+    return rate(n, steps, time_runs(run, repeats)), first
+
+
+def bench_rollout(n: int, steps: int, repeats: int, sas: bool, residual: bool = False, **kwargs):
+    env = make_env(n, sas, **kwargs)
+    action = torch.zeros(n, 4) if sas or residual else torch.full((n, 4), 0.5)
+    policy = fixed_policy(action)
+    return rate(
+        n,
+        steps,
+        time_runs(lambda: env.rollout(steps, policy, break_when_any_done=False), repeats),
+    )
+
+
+def bench_collector(n: int, steps: int, repeats: int):
+    """SAS env through torchrl.collectors.Collector (the training path), one batch per run."""
+    env = make_env(n, True)
+    collector = Collector(
+        env,
+        fixed_policy(torch.zeros(n, 4)),
+        frames_per_batch=n * steps,
+        total_frames=n * steps * (repeats + 1),
+        split_trajs=False,
+        auto_register_policy_transforms=False,
+    )
+    seconds, t0 = [], time.perf_counter()
+    for _ in collector:
+        t1 = time.perf_counter()
+        seconds.append(t1 - t0)
+        t0 = t1
+    collector.shutdown()
+    return rate(n, steps, seconds[1:])  # the first batch warms up
+
+
+def bench_time_first_loop(n: int, steps: int, repeats: int):
+    """env.rollout's own loop (step_and_maybe_reset) but stacked time-first, SAS in the env.
+
+    Run under the patches: the bare env with ``fast_env_step_with_sas``. ``torch.stack(.., 0)``
+    gives (T, N); ``.transpose(0, 1)`` is a free view when TorchRL's (N, T) layout is wanted.
+    """
+    env = make_env(n, False)
+    policy = fixed_policy(torch.zeros(n, 4))
+
+    def run():
+        td, frames = env.reset(), []
+        for _ in range(steps):
+            frame, td = env.step_and_maybe_reset(policy(td))
+            frames.append(frame)
+        return torch.stack(frames, 0)
+
+    with mock.patch.object(QuadrotorAttitudeEnv, "_step", fast_env_step_with_sas):
+        return rate(n, steps, time_runs(run, repeats))
+
+
+# ---------------------------------------------------------------- proposed speed-ups
+# Microbenchmarks on this machine (4096 envs, one thread): an elementwise op costs about
+# 2-3 us, but a reduction over the last dim of width 3 or 4 (any, sum, norm, all) about
+# 20 us, torch.isfinite(x).all() 40 us, torch.cat along the last dim 15-50 us, fancy
+# indexing 40 us. The patches below avoid those where the library uses them per step.
+def fast_env_step(self: QuadrotorAttitudeEnv, tensordict: TensorDictBase) -> TensorDictBase:
+    """QuadrotorAttitudeEnv._step with the same dynamics and cheaper bookkeeping."""
+    return _fast_physics(self, tensordict, tensordict.get("action"))
+
+
+def fast_env_step_with_sas(self: QuadrotorAttitudeEnv, tensordict: TensorDictBase):
+    """As fast_env_step, with the param_iii SAS law applied inside the env (no transform)."""
+    k = self.__dict__.get("_bench_gain")
+    if k is None:
+        k = self.__dict__["_bench_gain"] = sas_matrix(get_preset("param_iii"))
+    error = tensordict.get(keys.ATTITUDE) - tensordict.get(keys.DESIRED_ATTITUDE)
+    applied = torch.cat((error, tensordict.get(keys.RATES)), -1) @ k
+    applied.add_(self.total_lift.reshape(-1, 1), alpha=0.25).add_(tensordict.get("action"))
+    return _fast_physics(self, tensordict, applied)  # the env clips to [0, 1]
+
+
+def _fast_physics(self: QuadrotorAttitudeEnv, tensordict: TensorDictBase, action: torch.Tensor):
+    # one full reduction instead of isfinite(action).all(): NaN and inf survive a sum
+    if self.validate_actions and (
+        action.shape != (self.num_envs, 4) or not torch.isfinite(action.sum())
+    ):
+        self._check_action(action)  # the slow path names the offending envs
+    throttle = action.clamp(0.0, 1.0)
+    p = self.params
+    attitude, rates = integrate(
+        tensordict.get(keys.ATTITUDE), tensordict.get(keys.RATES), throttle, self.coefficients,
+        p.dt, p.rate_limit, p.integrator, p.substeps,
+    )  # fmt: skip
+    desired = tensordict.get(keys.DESIRED_ATTITUDE)
+    error = attitude - desired
+    reward = rates.square().sum(-1, keepdim=True).mul_(-self.beta)
+    reward.sub_(error.norm(dim=-1, keepdim=True), alpha=self.alpha)  # Eq. 18
+    step_count = tensordict.get(keys.STEP_COUNT) + 1
+    terminated = attitude.abs().amax(-1, keepdim=True) > p.angle_limit
+    truncated = step_count >= self.max_steps
+    if terminated.any():  # CPU: one reduction beats four ops; on CUDA keep it unconditional
+        reward = reward - terminated * self._penalty(step_count)
+    scale = self.__dict__.get("_bench_obs_scale")
+    if scale is None:
+        scale = torch.tensor([1 / p.angle_limit] * 3 + [1 / p.rate_limit] * 3)
+        self.__dict__["_bench_obs_scale"] = scale
+    obs = torch.cat((error, rates), -1).mul_(scale)
+    return TensorDict._new_unsafe(
+        {
+            keys.OBSERVATION: obs,
+            keys.ATTITUDE: attitude,
+            keys.RATES: rates,
+            keys.DESIRED_ATTITUDE: desired,
+            keys.ARM_LENGTH: tensordict.get(keys.ARM_LENGTH),  # changes only on reset
+            keys.STEP_COUNT: step_count,
+            keys.APPLIED_ACTION: throttle,
+            "reward": reward,
+            "done": terminated | truncated,
+            "terminated": terminated,
+            "truncated": truncated,
+        },
+        batch_size=self.batch_size,
+        device=self.device,
+    )
+
+
+def sas_matrix(gains) -> torch.Tensor:
+    """Eqs. (16)-(17) without T folded into one (6, 4) matrix: k(s) = [e, w] K + T / 4."""
+    kp, kd = torch.tensor(gains.k_p), torch.tensor(gains.k_d)
+    mixer = torch.tensor(
+        [[0.0, -2.0, 0.0, 2.0], [-2.0, 0.0, 2.0, 0.0], [1.0, -1.0, 1.0, -1.0]]
+    )  # rows: tau_phi, tau_theta, tau_psi -> rotors 1..4 (Eq. 17)
+    return 0.25 * torch.cat((kp[:, None] * mixer, kd[:, None] * mixer))
+
+
+def fast_inv_call(self: StabilityAugmentationTransform, tensordict: TensorDictBase):
+    """SAS _inv_call with a cached (6, 4) gain matrix and in-place adds."""
+    k = self.__dict__.get("_bench_gain")
+    if k is None:
+        k = self.__dict__["_bench_gain"] = sas_matrix(self.gains)
+    lift = self.total_lift
+    lift = lift if isinstance(lift, float | int) else lift.reshape(-1, 1)
+    error = tensordict.get(keys.ATTITUDE) - tensordict.get(keys.DESIRED_ATTITUDE)
+    applied = torch.cat((error, tensordict.get(keys.RATES)), -1) @ k
+    applied.add_(lift, alpha=0.25).add_(tensordict.get("action")).clamp_(0.0, 1.0)  # Eq. 14
+    tensordict.set("action", applied)
+    return tensordict
+
+
+@contextlib.contextmanager
+def fast_path() -> Iterator[None]:
+    with (
+        mock.patch.object(QuadrotorAttitudeEnv, "_step", fast_env_step),
+        mock.patch.object(StabilityAugmentationTransform, "_inv_call", fast_inv_call),
+    ):
+        yield
+
+
+def check_fast_path_matches(n: int = 64, steps: int = 50) -> float:
+    """Max |difference| of the SAS rollout with and without the patches."""
+    ref = make_env(n, True).rollout(
+        steps, fixed_policy(torch.zeros(n, 4)), break_when_any_done=False
+    )
+    with fast_path():
+        fast = make_env(n, True).rollout(
+            steps, fixed_policy(torch.zeros(n, 4)), break_when_any_done=False
+        )
+    return max(
+        float((ref[k] - fast[k]).abs().max())
+        for k in (("next", keys.ATTITUDE), ("next", keys.RATES), ("next", "reward"))
+    )
+
+
+def sas_physics_step(att, rates, desired, residual, kmat, lift4, c, dt, rate_limit, limit, beta):
+    """One SAS-wrapped env step in plain torch (Eqs. 3, 14-18; alpha = 1): no TensorDict."""
+    error = att - desired
+    throttle = (torch.cat((error, rates), -1) @ kmat).add_(lift4).add_(residual).clamp_(0.0, 1.0)
+    att, rates = integrate(att, rates, throttle, c, dt, rate_limit)
+    error = att - desired
+    reward = rates.square().sum(-1, keepdim=True).mul_(-beta).sub_(error.norm(dim=-1, keepdim=True))
+    terminated = att.abs().amax(-1, keepdim=True) > limit
+    obs = torch.cat((error / limit, rates / rate_limit), -1)
+    return att, rates, throttle, reward, terminated, obs
+
+
+def bench_plain_loop(n: int, steps: int, repeats: int, compiled: bool = False):
+    """The SAS env's arithmetic in a Python loop writing into preallocated (T, N, .) buffers."""
+    env = make_env(n, True)
+    base = env.base_env
+    td = env.reset()
+    kmat = sas_matrix(env.transform.gains)
+    lift4 = 0.25 * base.total_lift.reshape(-1, 1)
+    c, p = base.coefficients, base.params
+    step = torch.compile(sas_physics_step, dynamic=False) if compiled else sas_physics_step
+    residual = torch.zeros(n, 4)
+    bufs = {k: torch.empty(steps, n, d) for k, d in (("obs", 6), ("act", 4), ("rew", 1))}
+    done = torch.empty(steps, n, 1, dtype=torch.bool)
+
+    def run():
+        att, rates, desired = td[keys.ATTITUDE], td[keys.RATES], td[keys.DESIRED_ATTITUDE]
+        for t in range(steps):
+            att, rates, thr, rew, term, obs = step(
+                att, rates, desired, residual, kmat, lift4, c, p.dt, p.rate_limit,
+                p.angle_limit, base.beta,
+            )  # fmt: skip
+            bufs["obs"][t], bufs["act"][t], bufs["rew"][t], done[t] = obs, thr, rew, term
+
+    t0 = time.perf_counter()
+    run()
+    first = time.perf_counter() - t0
+    return rate(n, steps, time_runs(run, repeats)), first
+
+
+# ---------------------------------------------------------------- where the time goes
+def per_call_ms(fn: Callable[[], object], reps: int = 100, repeats: int = 9) -> float:
+    fn()
+    best = math.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / reps)
+    return best * 1e3
+
+
+def breakdown(n: int, steps: int) -> list[tuple[str, float]]:
+    env = make_env(n, True)
+    base = env.base_env
+    td = env.reset().set("action", torch.zeros(n, 4))
+    tdb = base.reset().set("action", torch.full((n, 4), 0.5))
+    c, p = base.coefficients, base.params
+    att, rates, thr = tdb[keys.ATTITUDE], tdb[keys.RATES], tdb["action"]
+    stepped = env.step(td.clone(False))
+    policy = fixed_policy(torch.zeros(n, 4))
+    frames, cur = [], td
+    for _ in range(steps):
+        out, cur = env.step_and_maybe_reset(policy(cur))
+        frames.append(out)
+    extras = [keys.ARM_LENGTH, keys.DESIRED_ATTITUDE]
+    lean = [f.exclude(*extras, *[("next", k) for k in extras]) for f in frames]
+
+    def once(fn):
+        return per_call_ms(fn, reps=1) / steps
+
+    rows = [
+        (
+            "integrate (Euler, Eq. 3)",
+            per_call_ms(lambda: integrate(att, rates, thr, c, p.dt, p.rate_limit)),
+        ),
+        ("_check_action (validate_actions)", per_call_ms(lambda: base._check_action(thr))),
+        ("env._step (physics, reward, new TensorDict)", per_call_ms(lambda: base._step(tdb))),
+        ("  patched env._step", per_call_ms(lambda: fast_env_step(base, tdb))),
+        (
+            "env.step (+ _step_proc_data, set 'next')",
+            per_call_ms(lambda: base.step(tdb.clone(False))),
+        ),
+        (
+            "SAS _inv_call (k(s) + residual, clip)",
+            per_call_ms(lambda: env.transform._inv_call(td.clone(False))),
+        ),
+        (
+            "  patched SAS _inv_call",
+            per_call_ms(lambda: fast_inv_call(env.transform, td.clone(False))),
+        ),
+        (
+            "TransformedEnv.step (SAS inv + env.step)",
+            per_call_ms(lambda: env.step(td.clone(False))),
+        ),
+        ("step_mdp", per_call_ms(lambda: step_mdp(stepped))),
+        ("step_and_maybe_reset", per_call_ms(lambda: env.step_and_maybe_reset(td.clone(False)))),
+        ("rollout per step", once(lambda: env.rollout(steps, policy, break_when_any_done=False))),
+        ("  of which the final stack (N, T), per step", once(lambda: torch.stack(frames, 1))),
+        (
+            "  the same stack without arm_length, desired_attitude",
+            once(lambda: torch.stack(lean, 1)),
+        ),
+        ("  the same stack time-first (T, N)", once(lambda: torch.stack(frames, 0))),
+        (
+            "rollout per step, return_contiguous=False",
+            once(
+                lambda: env.rollout(
+                    steps, policy, break_when_any_done=False, return_contiguous=False
+                )
+            ),
+        ),
+    ]
+    with fast_path():
+        env_f = make_env(n, True)
+        td_f = env_f.reset().set("action", torch.zeros(n, 4))
+        rows.append(
+            ("patched TransformedEnv.step", per_call_ms(lambda: env_f.step(td_f.clone(False))))
+        )
+        rows.append(
+            (
+                "patched rollout per step",
+                once(lambda: env_f.rollout(steps, policy, break_when_any_done=False)),
+            )
+        )
+    return rows
+
+
+def profile_by_package(n: int, steps: int) -> tuple[list[tuple[str, float]], list[str]]:
+    env = make_env(n, True)
+    policy = fixed_policy(torch.zeros(n, 4))
+    env.rollout(5, policy, break_when_any_done=False)
+    prof = cProfile.Profile()
+    prof.enable()
+    env.rollout(steps, policy, break_when_any_done=False)
+    prof.disable()
+    stats = pstats.Stats(prof)
+    groups: dict[str, float] = defaultdict(float)
+    rows = []
+    for (file, line, func), (_, _, tottime, _, _) in stats.stats.items():
+        if "quadrl" in file:
+            g = "quadrl (env, SAS, dynamics, laws)"
+        elif "torchrl" in file:
+            g = "torchrl (EnvBase/TransformedEnv/rollout Python)"
+        elif "tensordict" in file:
+            g = "tensordict (Python)"
+        elif func.startswith("<built-in method torch.stack"):
+            g = "torch.stack (rollout result)"
+        elif file == "~":
+            g = "torch kernels called directly (C)"
+        else:
+            g = "other Python"
+        groups[g] += tottime
+        rows.append((tottime, f"{func} ({os.path.basename(file)}:{line})"))
+    total = sum(groups.values())
+    out = [(g, 1e3 * t / steps) for g, t in sorted(groups.items(), key=lambda kv: -kv[1])]
+    top = [f"{1e3 * t / steps:7.3f} ms/step  {name}" for t, name in sorted(rows, reverse=True)[:12]]
+    return [("total (profiled)", 1e3 * total / steps), *out], top
+
+
+# ---------------------------------------------------------------- report
+def machine() -> dict[str, str]:
+    model = "unknown"
+    with contextlib.suppress(OSError), open("/proc/cpuinfo") as f:
+        for line in f:
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    return {
+        "nproc": str(len(os.sched_getaffinity(0))),
+        "cpu": model,
+        "torch": torch.__version__,
+        "torchrl": torchrl.__version__,
+        "tensordict": tensordict.__version__,
+        "python": platform.python_version(),
+        "torch threads": str(torch.get_num_threads()),
+        "load average at start": " ".join(f"{x:.1f}" for x in os.getloadavg()),
+    }
+
+
+def fmt(x: float) -> str:
+    return f"{x / 1e6:.3f}" if x >= 1e5 else f"{x / 1e6:.4f}"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument("--sizes", type=int, nargs="+", default=list(DEFAULT_STEPS))
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--steps-scale", type=float, default=1.0, help="multiply the step counts")
+    ap.add_argument("--threads", type=int, default=None, help="torch.set_num_threads")
+    ap.add_argument("--compile", action="store_true", help="also torch.compile the dynamics step")
+    ap.add_argument("--fast", action="store_true", help="also run the monkeypatched speed-ups")
+    ap.add_argument(
+        "--breakdown", action="store_true", help="time the pieces of a SAS step at 4096"
+    )
+    ap.add_argument("--collector", action="store_true", help="also time a Collector (SAS env)")
+    ap.add_argument("--profile", action="store_true", help="cProfile a SAS rollout at 4096 envs")
+    ap.add_argument("--write", default=None, help="write the markdown section into this file")
+    args = ap.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    info = machine()
+    cols = ["raw dynamics", "env", "env + SAS"]
+    if args.collector:
+        cols.append("env + SAS, Collector")
+    if args.compile:
+        cols.insert(1, "raw, torch.compile")
+    if args.fast:
+        cols += [
+            "env (patched)",
+            "env + SAS (patched)",
+            "SAS inside env (patched)",
+            "same, time-first stack",
+            "SAS math, plain loop",
+        ]
+    if args.fast and args.compile:
+        cols.append("SAS math, plain loop, compiled")
+    results: dict[int, dict[str, tuple[float, float]]] = {}
+    compile_s = None
+    for n in args.sizes:
+        steps = max(10, round(DEFAULT_STEPS.get(n, 300) * args.steps_scale))
+        r: dict[str, tuple[float, float]] = {}
+        r["raw dynamics"], _ = bench_raw(n, steps, args.repeats)
+        if args.compile:
+            r["raw, torch.compile"], first = bench_raw(n, steps, args.repeats, compiled=True)
+            compile_s = first if compile_s is None else max(compile_s, first)
+        r["env"] = bench_rollout(n, steps, args.repeats, sas=False)
+        r["env + SAS"] = bench_rollout(n, steps, args.repeats, sas=True)
+        if args.collector:
+            r["env + SAS, Collector"] = bench_collector(n, steps, args.repeats)
+        if args.fast:
+            with fast_path():
+                r["env (patched)"] = bench_rollout(n, steps, args.repeats, sas=False)
+                r["env + SAS (patched)"] = bench_rollout(n, steps, args.repeats, sas=True)
+            with mock.patch.object(QuadrotorAttitudeEnv, "_step", fast_env_step_with_sas):
+                r["SAS inside env (patched)"] = bench_rollout(
+                    n, steps, args.repeats, sas=False, residual=True
+                )
+            r["same, time-first stack"] = bench_time_first_loop(n, steps, args.repeats)
+            r["SAS math, plain loop"], _ = bench_plain_loop(n, steps, args.repeats)
+            if args.compile:
+                r["SAS math, plain loop, compiled"], first = bench_plain_loop(
+                    n, steps, args.repeats, compiled=True
+                )
+                compile_s = max(compile_s or 0.0, first)
+        results[n] = r
+        print(
+            f"{n:>6} envs x {steps} steps: " + ", ".join(f"{k} {fmt(v[0])}" for k, v in r.items())
+        )
+
+    lines = [
+        "Env-steps per second, in millions: best of "
+        f"{args.repeats} runs (median in brackets). Fixed action, "
+        "`env.rollout(n_steps, policy, break_when_any_done=False)` for the env columns; "
+        "`quadrl.dynamics.integrate` in a Python loop for the raw column; the Collector "
+        'column gathers `frames_per_batch = envs x steps` per batch; "patched" columns run '
+        "`fast_env_step`/`fast_inv_call` of this script in place of the library methods; "
+        '"SAS inside env" applies the SAS law in the patched `_step` of the bare env (no '
+        '`TransformedEnv`); "time-first stack" is that env in `rollout`\'s own loop with the '
+        "result stacked (T, N) instead of (N, T); "
+        '"plain loop" is the SAS env\'s arithmetic without TensorDict or TorchRL.',
+        "",
+        "| envs | " + " | ".join(cols) + " |",
+        "|---:|" + "---:|" * len(cols),
+    ]
+    for n, r in results.items():
+        cells = [f"{fmt(r[c][0])} ({fmt(r[c][1])})" for c in cols]
+        lines.append(f"| {n} | " + " | ".join(cells) + " |")
+    lines += ["", "Machine: " + "; ".join(f"{k} {v}" for k, v in info.items()) + "."]
+    if compile_s is not None:
+        lines.append(f"First `torch.compile` call (compilation included): up to {compile_s:.1f} s.")
+    if args.fast:
+        lines.append(
+            f"Patched rollouts match the library's to {check_fast_path_matches():.1e} (max abs)."
+        )
+    cmd = " ".join(["python scripts/bench_env.py", *sys.argv[1:]])
+    lines += ["", f"Command: `{cmd}`"]
+    if args.breakdown:
+        lines += [
+            "",
+            "Pieces of one SAS step at 4096 envs (ms, best of 9):",
+            "",
+            "| piece | ms |",
+            "|---|---:|",
+        ]
+        lines += [f"| {name} | {ms:.3f} |" for name, ms in breakdown(4096, 100)]
+    if args.profile:
+        groups, top = profile_by_package(4096, 100)
+        lines += [
+            "",
+            "cProfile of a 100-step SAS rollout at 4096 envs, self time by package (ms/step):",
+            "",
+        ]
+        lines += ["| package | ms/step |", "|---|---:|"] + [
+            f"| {g} | {ms:.3f} |" for g, ms in groups
+        ]
+        lines += ["", "Top functions by self time:", "", "```", *top, "```"]
+    block = "\n".join(lines) + "\n"
+    print()
+    print(block)
+    if args.write:
+        write_section(args.write, block)
+
+
+def write_section(path: str, block: str) -> None:
+    """Put ``block`` between the markers of the 'Environment throughput' section.
+
+    The hand-written text of the section and the other sections are left alone; the
+    section (with its markers) is appended if missing.
+    """
+    text = "# Benchmarks\n"
+    if os.path.exists(path):
+        with open(path) as f:
+            text = f.read()
+    generated = f"{BEGIN}\n{block}{END}"
+    if BEGIN in text and END in text:
+        text = text[: text.index(BEGIN)] + generated + text[text.index(END) + len(END) :]
+    else:
+        text = text.rstrip("\n") + f"\n\n{SECTION}\n\n{generated}\n"
+    with open(path, "w") as f:
+        f.write(text)
+
+
+if __name__ == "__main__":
+    main()
