@@ -1,0 +1,223 @@
+"""The study's numbers, read back from its files: training curves, convergence, and the
+per-run scores of every controller in every scenario. numpy only (no torch).
+
+Scores of a run that left the flight envelope: its attitude error counts as the envelope
+limit (45 deg) on every axis from the first sample outside on, so that a crash scores
+worse than any run that stays in ("penalised" MAE and IAE); the evaluation's own metrics
+are undefined (NaN) there.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from quadrl.evaluation.io import Trajectories, read_summary, run_metric
+from quadrl.plotting.training import read_scalars
+from quadrl.reproduce import stats
+from quadrl.reproduce.evaluate import baseline_dir, policy_dir
+from quadrl.reproduce.spec import BASELINES, StudySpec
+from quadrl.reproduce.sweep import RunRecord
+
+Curve = tuple[NDArray[np.float64], NDArray[np.float64]]
+
+
+@dataclass
+class RunData:
+    """One finished training run: summary numbers and the curves the claims use."""
+
+    variant: str
+    seed: int
+    path: Path
+    frames: int
+    wall_time_s: float
+    fps: float
+    returns: Curve
+    value_loss: Curve
+    fps_curve: Curve
+
+    def elapsed_at(self, step: float) -> float:
+        """Training wall-clock (s) when ``step`` frames were reached (``step / fps``, the
+        loop's running average, interpolated)."""
+        s, f = self.fps_curve
+        if s.size == 0:
+            return self.wall_time_s * step / max(self.frames, 1)
+        return float(step / np.interp(step, s, f))
+
+
+@dataclass(frozen=True)
+class Convergence:
+    """When a run converged: frames and training seconds; ``censored`` = never (both
+    then hold the run's budget)."""
+
+    frames: float
+    seconds: float
+    censored: bool
+
+
+@dataclass
+class Scores:
+    """One controller (one seed) in one scenario, one entry per run of the scenario.
+
+    Attributes:
+        mae: penalised steady-state MAE, mean over axes (deg).
+        iae: penalised IAE, sum over axes (deg s).
+        settled: every axis settled (finite settling time; inside the envelope).
+        settled_axes: ``(R, 3)`` per axis.
+        left: left the envelope.
+        arm: arm length (m).
+    """
+
+    mae: NDArray[np.float64]
+    iae: NDArray[np.float64]
+    settled: NDArray[np.bool_]
+    settled_axes: NDArray[np.bool_]
+    left: NDArray[np.bool_]
+    arm: NDArray[np.float64]
+
+
+def load_run(record: RunRecord) -> RunData:
+    summary = json.loads((record.path / "train_summary.json").read_text())
+
+    def curve(name: str) -> Curve:
+        try:
+            return read_scalars(record.path, name)
+        except FileNotFoundError:
+            return np.zeros(0), np.zeros(0)
+
+    return RunData(
+        variant=record.variant,
+        seed=record.seed,
+        path=record.path,
+        frames=int(summary["frames"]),
+        wall_time_s=float(summary["wall_time_s"]),
+        fps=float(summary.get("fps") or math.nan),
+        returns=curve("return_mean"),
+        value_loss=curve("loss_critic"),
+        fps_curve=curve("fps"),
+    )
+
+
+def penalised_scores(summary: dict, traj: Trajectories | None) -> Scores:
+    """:class:`Scores` of a saved result (from its trajectories when there are any,
+    else from the summary's metrics, NaN where a run left the envelope)."""
+    settle = run_metric(summary, "settling_time_s")
+    settled_axes = np.isfinite(settle)
+    left = run_metric(summary, "left_envelope").astype(bool)
+    window = float(summary.get("metric_options", {}).get("steady_state_window_s", 2.0))
+    if traj is not None:
+        err = np.abs(traj.error_deg)
+        err[~traj.alive] = traj.angle_limit_deg
+        t = traj.time
+        in_window = t >= t[-1] - window - 1e-9 * traj.dt
+        mae = err[:, in_window].mean(axis=(1, 2))
+        iae = traj.dt * (err.sum(axis=1) - 0.5 * (err[:, 0] + err[:, -1])).sum(axis=1)
+    else:
+        mae = run_metric(summary, "steady_state_mae_deg").mean(axis=1)
+        iae = run_metric(summary, "iae_deg_s").sum(axis=1)
+    return Scores(
+        mae=mae,
+        iae=iae,
+        settled=settled_axes.all(axis=1) & ~left,
+        settled_axes=settled_axes & ~left[:, None],
+        left=left,
+        arm=run_metric(summary, "arm_length"),
+    )
+
+
+def load_scores(result_dir: Path) -> Scores | None:
+    summary_path = result_dir / "summary.json"
+    if not summary_path.is_file():
+        return None
+    npz = result_dir / "trajectories.npz"
+    traj = Trajectories.load(npz) if npz.is_file() else None
+    return penalised_scores(read_summary(summary_path), traj)
+
+
+@dataclass
+class StudyData:
+    """Everything the claims, tables and report need.
+
+    Attributes:
+        runs: finished runs by variant.
+        failed: runs that did not finish.
+        scores: ``scores[scenario][label][seed]``; a baseline's seed is ``-1``.
+        convergence: per variant and seed, at the rule's default fraction.
+        threshold: ``(T, R_lo, R_hi)`` of that fraction.
+        final_return, final_value_loss: per variant and seed.
+    """
+
+    spec: StudySpec
+    runs: dict[str, list[RunData]]
+    failed: list[RunRecord]
+    scores: dict[str, dict[str, dict[int, Scores]]]
+    convergence: dict[str, dict[int, Convergence]] = field(default_factory=dict)
+    threshold: tuple[float, float, float] = (math.nan, math.nan, math.nan)
+    final_return: dict[str, dict[int, float]] = field(default_factory=dict)
+    final_value_loss: dict[str, dict[int, float]] = field(default_factory=dict)
+
+    def convergence_at(
+        self, fraction: float
+    ) -> tuple[dict[str, dict[int, Convergence]], tuple[float, float, float]]:
+        """Convergence of every run for a threshold ``fraction`` (see ConvergenceRule)."""
+        rule = self.spec.convergence
+        smoothed = {
+            v: [smooth_returns(r, rule.smooth_fraction) for r in runs]
+            for v, runs in self.runs.items()
+        }
+        finals = {v: list(self.final_return.get(v, {}).values()) for v in self.runs}
+        thr = stats.common_threshold(smoothed, finals, fraction)
+        out: dict[str, dict[int, Convergence]] = {}
+        for v, runs in self.runs.items():
+            out[v] = {}
+            for run, (steps, y) in zip(runs, smoothed[v], strict=True):
+                hit = stats.first_sustained(steps, y, thr[0]) if math.isfinite(thr[0]) else None
+                if hit is None:
+                    out[v][run.seed] = Convergence(run.frames, run.wall_time_s, True)
+                else:
+                    out[v][run.seed] = Convergence(hit, run.elapsed_at(hit), False)
+        return out, thr
+
+
+def smooth_returns(run: RunData, smooth_fraction: float) -> Curve:
+    steps, values = run.returns
+    return steps, stats.trailing_mean(steps, values, smooth_fraction * run.frames)
+
+
+def load_study(spec: StudySpec, records: list[RunRecord]) -> StudyData:
+    """Read every finished run and every saved evaluation of the study."""
+    runs: dict[str, list[RunData]] = {}
+    for r in records:
+        if r.ok:
+            runs.setdefault(r.variant, []).append(load_run(r))
+    for variant_runs in runs.values():
+        variant_runs.sort(key=lambda r: r.seed)
+    scores: dict[str, dict[str, dict[int, Scores]]] = {}
+    for name in spec.scenarios:
+        per: dict[str, dict[int, Scores]] = {}
+        for variant, vruns in runs.items():
+            for run in vruns:
+                s = load_scores(policy_dir(spec.eval_dir, variant, run.seed) / name)
+                if s is not None:
+                    per.setdefault(variant, {})[run.seed] = s
+        for label in BASELINES:
+            s = load_scores(baseline_dir(spec.eval_dir, label) / name)
+            if s is not None:
+                per[label] = {-1: s}
+        scores[name] = per
+    data = StudyData(spec, runs, [r for r in records if not r.ok], scores)
+    rule = spec.convergence
+    for v, vruns in runs.items():
+        data.final_return[v] = {
+            r.seed: stats.final_mean(*r.returns, r.frames, rule.final_fraction) for r in vruns
+        }
+        data.final_value_loss[v] = {
+            r.seed: stats.final_mean(*r.value_loss, r.frames, rule.final_fraction) for r in vruns
+        }
+    data.convergence, data.threshold = data.convergence_at(rule.fraction)
+    return data

@@ -1,0 +1,428 @@
+"""``REPORT.md`` (and ``claims.json``) of a study: set-up, budget, claims, tables, figures."""
+
+from __future__ import annotations
+
+import math
+import os
+import platform
+from collections.abc import Sequence
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from quadrl.evaluation.io import write_json
+from quadrl.evaluation.scenarios import ScenarioConfig
+from quadrl.reproduce import stats
+from quadrl.reproduce.claims import Claim, convergence_sensitivity, fmt, fmt_ci
+from quadrl.reproduce.data import StudyData
+from quadrl.reproduce.figures import Figure
+from quadrl.reproduce.spec import BASELINES, DISPLAY, LARGE_ARM_M, PAPER, VARIANTS
+
+RULE_TEXT = (
+    'For a claim "A is better than B" the per-seed differences d are oriented so that '
+    "d > 0 supports the claim and paired by seed (a deterministic baseline is one number "
+    "for every seed). With n >= 2 seeds the {level:.0%} Student-t interval of the mean "
+    "difference decides: **holds** if it lies above 0, **does not hold** if it lies below 0 "
+    "(the opposite is supported), **inconclusive** if it contains 0 or n < 2. A run that "
+    "never converged is counted at its budget (a lower bound); such a run on the "
+    "claimed-better side rules out *holds*, on the other side *does not hold*. A claim made "
+    "of several primary findings holds only if all hold and does not hold if any does not. "
+    "The PD laws alone are deterministic: one simulation, no interval."
+)
+
+
+def md_table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    def cell(x: Any) -> str:
+        return str(x).replace("|", "\\|").replace("\n", " ")
+
+    lines = ["| " + " | ".join(map(cell, headers)) + " |", "|" + "---|" * len(headers)]
+    lines += ["| " + " | ".join(map(cell, r)) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def machine_info() -> dict[str, str]:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    info = {
+        "cpu": cpu,
+        "cores": str(os.cpu_count()),
+        "os": platform.platform(),
+        "python": platform.python_version(),
+    }
+    try:
+        import torch
+        import torchrl
+
+        info.update(torch=torch.__version__, torchrl=torchrl.__version__)
+    except ImportError:
+        pass
+    try:
+        pages, size = os.sysconf("SC_PHYS_PAGES"), os.sysconf("SC_PAGE_SIZE")
+        info["memory"] = f"{pages * size / 2**30:.0f} GiB"
+    except (ValueError, OSError, AttributeError):
+        pass
+    return info
+
+
+def claims_text_table(claims: Sequence[Claim]) -> str:
+    """The claims table as plain text (printed at the end of a study)."""
+    rows = []
+    for c in claims:
+        head = next((f for f in c.findings if f.primary), None)
+        diff = ""
+        if head is not None:
+            what = f"d = {head.diff}" if head.comparison is not None else head.a
+            diff = f"{head.key} {head.name}: {what}"
+        rows.append((c.id, c.verdict, c.title, diff))
+    w = [max(len(str(r[i])) for r in rows + [("#", "verdict", "claim", "")]) for i in range(3)]
+    lines = [f"{'#':<{w[0]}}  {'verdict':<{w[1]}}  {'claim':<{w[2]}}  first primary finding"]
+    lines += [f"{r[0]:<{w[0]}}  {r[1]:<{w[1]}}  {r[2]:<{w[2]}}  {r[3]}" for r in rows]
+    return "\n".join(lines)
+
+
+def _variant_rows(data: StudyData) -> list[list[str]]:
+    rows = []
+    for v in VARIANTS:
+        runs = data.runs.get(v.key, [])
+        failed = sum(1 for r in data.failed if r.variant == v.key)
+        if not runs:
+            rows.append([v.display, f"0 ({failed} failed)"] + ["n/a"] * 7)
+            continue
+        conv = data.convergence.get(v.key, {})
+        cens = sum(c.censored for c in conv.values())
+        rows.append(
+            [
+                v.display,
+                f"{len(runs)}" + (f" ({failed} failed)" if failed else ""),
+                fmt(float(np.mean([r.wall_time_s for r in runs])), "s"),
+                f"{np.mean([r.fps for r in runs]) / 1e3:.1f}k",
+                fmt_ci(stats.t_interval(list(data.final_return[v.key].values()))),
+                fmt_ci(stats.t_interval(list(data.final_value_loss[v.key].values()))),
+                fmt_ci(stats.t_interval([c.frames for c in conv.values()]), "frames"),
+                fmt_ci(stats.t_interval([c.seconds for c in conv.values()]), "s"),
+                f"{cens}/{len(conv)}",
+            ]
+        )
+    return rows
+
+
+def _wallclock_rows(data: StudyData) -> list[list[str]]:
+    paper = {
+        "ppo": (PAPER.ppo_iterations, PAPER.ppo_time_s),
+        "ppo_dwc": (PAPER.dwc_iterations, PAPER.dwc_time_s),
+        "ppo_pd-param_i": (PAPER.pd_iterations, PAPER.pd_time_s),
+        "ppo_pd-param_ii": (PAPER.pd_iterations, PAPER.pd_time_s),
+        "ppo_pd-param_iii": (PAPER.pd_iterations, PAPER.pd_time_s),
+    }
+    fpb = data.spec.frames_per_batch
+    rows = []
+    for v in VARIANTS:
+        conv = data.convergence.get(v.key, {})
+        it = stats.t_interval([c.frames / fpb for c in conv.values()])
+        sec = stats.t_interval([c.seconds for c in conv.values()])
+        runs = data.runs.get(v.key, [])
+        wall = fmt(float(np.mean([r.wall_time_s for r in runs])), "s") if runs else "n/a"
+        p_it, p_s = paper.get(v.key, (None, None))
+        rows.append(
+            [
+                v.display,
+                fmt_ci(it),
+                fmt_ci(sec, "s"),
+                wall,
+                f"~{p_it}" if p_it else "fastest (no number)",
+                f"~{p_s:g} s" if p_s else "n/a",
+            ]
+        )
+    return rows
+
+
+def _scenario_text(sc: ScenarioConfig) -> str:
+    starts = [] if sc.initial_attitude_deg is None else [str(sc.initial_attitude_deg)]
+    if sc.random_starts:
+        starts.append(f"{sc.random_starts} random in +-{sc.random_range_deg:g} deg")
+    arms = "nominal" if sc.arm_length is None else str(sc.arm_length)
+    return f"{sc.duration_s:g} s; starts (deg): {' + '.join(starts)}; arm lengths (m): {arms}."
+
+
+def _scenario_rows(data: StudyData, scenario: str) -> list[list[str]]:
+    per = data.scores.get(scenario, {})
+    rows = []
+    for label in [v.key for v in VARIANTS] + list(BASELINES):
+        if label not in per:
+            continue
+        seeds = per[label]
+        mae = stats.t_interval([float(np.mean(s.mae)) for s in seeds.values()])
+        iae = stats.t_interval([float(np.mean(s.iae)) for s in seeds.values()])
+        settled = sum(int(s.settled.sum()) for s in seeds.values())
+        left = sum(int(s.left.sum()) for s in seeds.values())
+        total = sum(s.settled.size for s in seeds.values())
+        n = "1 (deterministic)" if label in BASELINES else str(len(seeds))
+        rows.append(
+            [
+                DISPLAY[label],
+                n,
+                fmt_ci(mae, "deg"),
+                fmt_ci(iae, "deg s"),
+                f"{settled}/{total}",
+                f"{left}/{total}",
+            ]
+        )
+    return rows
+
+
+def write_report(
+    data: StudyData,
+    claims: Sequence[Claim],
+    figures: Sequence[Figure],
+    meta: dict[str, Any],
+) -> Path:
+    """Write ``REPORT.md`` and ``claims.json`` into the study dir; returns the report path.
+
+    ``meta`` holds ``command``, ``sweep_commands``, ``phases`` (name -> seconds or text),
+    ``machine``, ``eval_errors``, ``started``, ``skip_train``.
+    """
+    spec = data.spec
+    out = spec.study_dir / "REPORT.md"
+    n_runs = sum(len(r) for r in data.runs.values())
+    counts = {v: sum(c.verdict == v for c in claims) for v in stats.VERDICTS}
+    lines = [
+        f"# Reproduction study `{spec.name}`" + (" (quick mode)" if spec.quick else ""),
+        "",
+        f"Paper: *Improved Reinforcement Learning Using Stability Augmentation With Application "
+        f"to Quadrotor Attitude Control*, Sec. IV. Generated by `scripts/reproduce.py` on "
+        f"{meta.get('started', '?')}.",
+        "",
+        f"**Claims:** {counts[stats.HOLDS]} hold, {counts[stats.FAILS]} do not hold, "
+        f"{counts[stats.INCONCLUSIVE]} inconclusive (of {len(claims)}). "
+        f"{n_runs} finished runs, {len(data.failed)} failed.",
+    ]
+    if spec.quick:
+        lines += [
+            "",
+            "> Quick mode: a smoke-test budget and shortened scenarios. The numbers "
+            "below exercise the pipeline and say nothing about the paper.",
+        ]
+    lines += ["", "## Set-up", ""]
+    machine = meta.get("machine", {})
+    lines += [md_table(["item", "value"], [[k, v] for k, v in machine.items()]), ""]
+    lines += ["Commands:", "", "```bash", meta.get("command", ""), "# training sweeps it ran:"]
+    lines += list(meta.get("sweep_commands", [])) + ["```", ""]
+    fpb = spec.frames_per_batch
+    mean_fps = (
+        float(np.mean([r.fps for rs in data.runs.values() for r in rs])) if n_runs else math.nan
+    )
+    all_fps = [r.fps for rs in data.runs.values() for r in rs] or [math.nan]
+    min_fps, max_fps = min(all_fps), max(all_fps)
+    mean_wall = (
+        float(np.mean([r.wall_time_s for rs in data.runs.values() for r in rs]))
+        if n_runs
+        else math.nan
+    )
+    paper_frames = 4 * 128 * PAPER.iterations
+    lines += [
+        "### Budget",
+        "",
+        f"- {len(VARIANTS)} variants x {spec.seeds} seeds, {spec.jobs} parallel jobs with one "
+        f"torch thread each; {spec.run_frames:,} frames per run = {spec.iterations} iterations "
+        f"of {fpb:,} frames (training overrides: `{' '.join(spec.train_overrides)}`).",
+        f"- Measured: {mean_fps / 1e3:.1f}k frames/s per run (mean over runs; range "
+        f"{min_fps / 1e3:.1f}k-{max_fps / 1e3:.1f}k; {spec.jobs} jobs side by side), "
+        f"{fmt(mean_wall, 's')} per run. Load average (1 min) at the start: "
+        f"{meta.get('load_start', 'n/a')}, after training: {meta.get('load_after_train', 'n/a')} "
+        f"(other processes slow the runs down and make seconds noisier than frames).",
+        f"- The paper: {PAPER.iterations} iterations in {PAPER.total_time_s} s on a {PAPER.gpu}, "
+        f"{PAPER.seeds} runs per variant. It does not say how many transitions an iteration "
+        f"holds (Table 1: 4 actors, batch M = 128). Read as 4 x 128 transitions, its "
+        f"{PAPER.iterations} iterations are {paper_frames:,} transitions "
+        f"(ours: {spec.run_frames:,} per run, {spec.run_frames / paper_frames:.2f}x); "
+        f"read as M = 128, {128 * PAPER.iterations:,}. Our iterations are {fpb:,} frames "
+        f"each, so iteration counts are not comparable: compare frames and seconds.",
+        "",
+        "### Wall time per phase",
+        "",
+        md_table(
+            ["phase", "wall time"],
+            [
+                [k, fmt(v, "s") if isinstance(v, float | int) else v]
+                for k, v in meta.get("phases", {}).items()
+            ],
+        ),
+        "",
+        "## Statistical rule",
+        "",
+        RULE_TEXT.format(level=spec.level),
+        "",
+        "### Convergence",
+        "",
+    ]
+    rule = spec.convergence
+    T, r_lo, r_hi = data.threshold
+    lines += [
+        f"A run has converged at the first logged frame from which its `return_mean` "
+        f"(trailing mean over {rule.smooth_fraction:.0%} of the run's frames) stays >= T to "
+        f"the end. T is common to all variants (one reward): T = R_lo + "
+        f"{rule.fraction:g} (R_hi - R_lo), R_lo = {fmt(r_lo)} the lowest smoothed return of "
+        f"any run, R_hi = {fmt(r_hi)} the lowest across variants of the seed-mean final return "
+        f"(mean over the last {rule.final_fraction:.0%} of the frames): **T = {fmt(T)}**. A run "
+        f"that never stays above T is censored at its budget. Seconds to convergence are the "
+        f"training loop's wall-clock at that frame. Caveat: `return_mean` is the mean over the "
+        "last num_envs finished episodes, and all envs start together, so for a run that "
+        "rarely crashes it changes only when a wave of episodes ends, once per episode length "
+        "(every ~8 iterations at the default 250-step episodes and 32 steps per iteration): "
+        "that bounds the time resolution of such runs.",
+        "",
+    ]
+    thresholds, sens = convergence_sensitivity(data)
+    fr = sorted(thresholds)
+    lines += [
+        "Sensitivity of the convergence verdicts to the threshold fraction:",
+        "",
+        md_table(
+            ["comparison"] + [f"fraction {f:g} (T = {fmt(thresholds[f])})" for f in fr],
+            [[name] + [row[f] for f in fr] for name, row in sens],
+        ),
+        "",
+        "## Claims",
+        "",
+        md_table(
+            ["#", "claim", "the paper", "our test", "verdict"],
+            [[c.id, c.title, c.paper, c.test, f"**{c.verdict}**"] for c in claims],
+        ),
+        "",
+        "Findings (A = the side the claim says is better; d > 0 supports the claim; "
+        f"mean [{spec.level:.0%} t-interval] (n seeds); primary findings decide the claim):",
+        "",
+        md_table(
+            ["finding", "comparison", "measure", "A", "B", "difference d", "verdict", "notes"],
+            [
+                [
+                    f.key + ("" if f.primary else " (secondary)"),
+                    f.name,
+                    f.measure,
+                    f.a,
+                    f.b,
+                    f.diff,
+                    f.verdict,
+                    "; ".join(f.notes),
+                ]
+                for c in claims
+                for f in c.findings
+            ],
+        ),
+        "",
+        "## Training",
+        "",
+        md_table(
+            [
+                "variant",
+                "runs",
+                "wall per run",
+                "frames/s",
+                "final return",
+                "final value loss",
+                "frames to convergence",
+                "s to convergence",
+                "censored",
+            ],
+            _variant_rows(data),
+        ),
+        "",
+        "Wall-clock to convergence next to the paper's (claim 8):",
+        "",
+        md_table(
+            [
+                "variant",
+                f"our iterations ({fpb:,} frames)",
+                "our seconds",
+                "our s per run",
+                "paper iterations",
+                "paper seconds",
+            ],
+            _wallclock_rows(data),
+        ),
+        "",
+        f"The paper's whole run: {PAPER.iterations} iterations in {PAPER.total_time_s} s.",
+        "",
+        "## Evaluation",
+        "",
+        "Per controller: mean over seeds [95 % t-interval] of the per-seed mean over the "
+        "scenario's runs. MAE = steady-state MAE (last 2 s) averaged over axes, IAE summed "
+        "over axes; a run that left the envelope counts its error as 45 deg from then on. "
+        "settled: every axis within 1 deg for the last >= 1 s.",
+        "",
+    ]
+    for name, sc in spec.scenarios.items():
+        lines += [
+            f"### {name}",
+            "",
+            _scenario_text(sc),
+            "",
+            md_table(
+                ["controller", "seeds", "MAE", "IAE", "settled runs", "left envelope"],
+                _scenario_rows(data, name),
+            ),
+            "",
+        ]
+    lines += ["## Figures", ""]
+    for f in figures:
+        if f.error:
+            lines += [f"- **{f.file} not drawn**: {f.error}", ""]
+        else:
+            lines += [f"**{f.caption}**", "", f"![{f.file}](figures/{f.file})", ""]
+    problems = [f"run {r.path.name}: {r.reason}" for r in data.failed]
+    problems += [
+        f"evaluation of {e['label']} (seed {e['seed']}): {e['error']}"
+        for e in meta.get("eval_errors", [])
+    ]
+    problems += [f"figure {f.file}: {f.error}" for f in figures if f.error]
+    lines += ["## Problems", ""]
+    lines += [f"- {p}" for p in problems] if problems else ["None."]
+    lines += [
+        "",
+        "## Notes",
+        "",
+        f"- Claim 3 uses L >= {LARGE_ARM_M:g} m, where this repository's PID oscillates "
+        "(docs/pid_tuning.md); claim 5's MAE is the stability test's (the set-up of Fig. 16).",
+        "- Every decision taken where the paper is silent or wrong: docs/deviations.md. "
+        "How each claim is tested: docs/reproduction.md.",
+        "",
+    ]
+    out.write_text("\n".join(lines))
+    write_json(
+        spec.study_dir / "claims.json",
+        {
+            "threshold": {"T": T, "R_lo": r_lo, "R_hi": r_hi, "rule": asdict(rule)},
+            "claims": [
+                {
+                    "id": c.id,
+                    "title": c.title,
+                    "verdict": c.verdict,
+                    "findings": [
+                        {
+                            "key": f.key,
+                            "name": f.name,
+                            "measure": f.measure,
+                            "primary": f.primary,
+                            "verdict": f.verdict,
+                            "a": f.a,
+                            "b": f.b,
+                            "diff": f.diff,
+                            "notes": f.notes,
+                            "diff_interval": asdict(f.comparison.diff) if f.comparison else None,
+                        }
+                        for f in c.findings
+                    ],
+                }
+                for c in claims
+            ],
+        },
+    )
+    return out

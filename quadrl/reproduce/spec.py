@@ -1,0 +1,260 @@
+"""What the reproduction study trains, evaluates and compares: variants, baselines,
+scenarios, budgets, the convergence rule and the paper's numbers (Sec. IV).
+
+Everything here is a plain value; :mod:`quadrl.reproduce.study` runs it. The default
+budget is sized for the full study (6 variants x 5 seeds) to finish in 30 min on a
+2-core machine; ``docs/reproduction.md`` gives the measurement behind it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+from quadrl.evaluation.scenarios import ScenarioConfig, get_scenario
+
+
+@dataclass(frozen=True)
+class Variant:
+    """A trained variant.
+
+    Attributes:
+        key: :attr:`quadrl.config.TrainConfig.variant` of its runs (``ppo_pd-param_i``).
+        display: name in figures and tables.
+        overrides: the ``scripts/train.py`` overrides that select it.
+    """
+
+    key: str
+    display: str
+    overrides: tuple[str, ...]
+
+
+VARIANTS: tuple[Variant, ...] = (
+    Variant("ppo", "PPO", ("algo=ppo",)),
+    Variant("ppo_dwc", "PPO-DWC", ("algo=ppo_dwc",)),
+    Variant("ppo_pd-param_i", "PPO-PD (I)", ("algo=ppo_pd", "sas=param_i")),
+    Variant("ppo_pd-param_ii", "PPO-PD (II)", ("algo=ppo_pd", "sas=param_ii")),
+    Variant("ppo_pd-param_iii", "PPO-PD (III)", ("algo=ppo_pd", "sas=param_iii")),
+    Variant("ppo_dwc_pd-param_iii", "PPO-DWC-PD", ("algo=ppo_dwc_pd",)),
+)
+
+SWEEPS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("sweep_a", ("algo=ppo,ppo_dwc,ppo_dwc_pd",)),
+    ("sweep_b", ("algo=ppo_pd", "sas=param_i,param_ii,param_iii")),
+)
+"""Two Hydra multiruns whose union is :data:`VARIANTS` (a Hydra sweep is a Cartesian
+product, and the six variants are not one). Each holds three variants, so with two jobs
+the two sweeps run side by side, one job each, and finish together."""
+
+BASELINES: dict[str, str] = {
+    "pd-param_i": "PD I alone",
+    "pd-param_ii": "PD II alone",
+    "pd-param_iii": "PD III alone",
+    "pid": "PID",
+}
+"""Controller label -> display name of the baselines (``quadrl.evaluation.controllers``)."""
+
+DISPLAY: dict[str, str] = {v.key: v.display for v in VARIANTS} | BASELINES
+
+SCENARIO_NAMES = (
+    "tracking",
+    "robustness_size",
+    "robustness_init",
+    "stability",
+    "worst_case",
+    "robustness_grid",
+)
+NO_TRAJECTORIES = frozenset({"robustness_grid"})
+"""Scenarios whose ``trajectories.npz`` is not kept (120 runs each; only the summary is
+used)."""
+
+TRAIN_OVERRIDES: tuple[str, ...] = ("logger=csv", "progress=false", "eval.enabled=false")
+QUICK_TRAIN_OVERRIDES: tuple[str, ...] = (
+    "env.num_envs=128",
+    "collector.frames_per_batch=4096",
+    "env.episode_length_s=1.0",
+)
+FULL_FRAMES_PER_BATCH = 32_768  # conf/config.yaml
+QUICK_FRAMES_PER_BATCH = 4096
+
+FULL_FRAMES = 100 * FULL_FRAMES_PER_BATCH
+"""3,276,800 frames (100 iterations) per run: 15 runs back to back per core at about
+45 k frames/s and 1 torch thread is about 20 min, which leaves the 30 min budget room
+for start-up, evaluation and a busier machine (docs/reproduction.md)."""
+QUICK_FRAMES = 10 * QUICK_FRAMES_PER_BATCH
+
+LARGE_ARM_M = 0.9
+"""Claim 3 compares on arm lengths >= this (m): where this repo's PID oscillates
+(``docs/pid_tuning.md``: it settles at 0.8 m and oscillates from 0.9 m)."""
+
+
+@dataclass(frozen=True)
+class ConvergenceRule:
+    """Operational definition of "converged" (claims 1, 4, 6, 8).
+
+    A run has converged at the first logged frame from which its smoothed ``return_mean``
+    stays at or above a threshold common to all variants (they share one reward):
+    ``T = R_lo + fraction * (R_hi - R_lo)``, with ``R_lo`` the lowest smoothed value of
+    any run and ``R_hi`` the lowest across variants of the seed-mean final return (mean
+    of the points in the last ``final_fraction`` of the frames). Smoothing: trailing mean
+    over ``smooth_fraction`` of the run's frames. A run that never stays above ``T`` is
+    censored at its budget.
+
+    Attributes:
+        fraction: how far from the worst to the common final level ``T`` lies.
+        final_fraction: share of the frames whose points make the final return.
+        smooth_fraction: width of the trailing mean, share of the frames.
+        sensitivity: other fractions reported next to the verdicts.
+    """
+
+    fraction: float = 0.9
+    final_fraction: float = 0.1
+    smooth_fraction: float = 0.05
+    sensitivity: tuple[float, ...] = (0.8, 0.95)
+
+    def __post_init__(self) -> None:
+        for name in ("fraction", "final_fraction", "smooth_fraction"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and 0 < v <= 1):
+                raise ValueError(f"convergence.{name}={v!r} is invalid: expected 0 < x <= 1")
+
+
+@dataclass(frozen=True)
+class Paper:
+    """Numbers the paper states (Sec. IV); iterations are the paper's."""
+
+    seeds: int = 10
+    iterations: int = 6000
+    total_time_s: float = 1932.4
+    dwc_iterations: int = 500
+    dwc_time_s: float = 152.6
+    ppo_iterations: int = 1500
+    ppo_time_s: float = 482.4
+    pd_iterations: int = 350
+    pd_time_s: float = 105.0
+    gpu: str = "NVIDIA GeForce GTX 1650 Ti laptop GPU, no parallel simulation"
+
+
+PAPER = Paper()
+
+
+def _quick_scenarios() -> dict[str, ScenarioConfig]:
+    """Shorter scenarios for ``--quick`` (the same starts, fewer runs, 4 s)."""
+    out = {}
+    for name in SCENARIO_NAMES:
+        sc = replace(get_scenario(name), duration_s=4.0)
+        if name == "robustness_size":
+            sc = replace(sc, arm_length=[0.1, 0.31, 0.6, 0.9, 1.2])
+        elif name == "robustness_init":
+            sc = replace(sc, random_starts=6)
+        elif name == "robustness_grid":
+            sc = replace(
+                sc,
+                arm_length=[0.2, 0.5, 0.8, 1.1, 1.4],
+                initial_attitude_deg=[[-10.0 * k] * 3 for k in range(1, 5)],
+            )
+        out[name] = sc
+    return out
+
+
+@dataclass(frozen=True)
+class StudySpec:
+    """One study: where it lives, its budget and its scenarios.
+
+    Attributes:
+        name: study name; the study dir is ``out / name``.
+        out: parent dir of studies (``reports/``).
+        seeds: seeds per variant (0 .. seeds - 1).
+        frames: frames per run (rounded up to whole iterations by the trainer).
+        jobs: parallel jobs (training and evaluation), one torch thread each.
+        quick: the small smoke-test budget.
+        frames_per_batch: frames per iteration (must match the training overrides).
+        train_overrides: ``scripts/train.py`` overrides common to every run.
+        scenarios: evaluation scenarios by name.
+        convergence: the convergence rule.
+        level: confidence level of every interval.
+    """
+
+    name: str
+    out: Path
+    seeds: int
+    frames: int
+    jobs: int = 2
+    quick: bool = False
+    frames_per_batch: int = FULL_FRAMES_PER_BATCH
+    train_overrides: tuple[str, ...] = TRAIN_OVERRIDES
+    scenarios: dict[str, ScenarioConfig] = field(
+        default_factory=lambda: {n: get_scenario(n) for n in SCENARIO_NAMES}
+    )
+    convergence: ConvergenceRule = field(default_factory=ConvergenceRule)
+    level: float = 0.95
+
+    def __post_init__(self) -> None:
+        if not self.name or "/" in self.name or self.name in (".", ".."):
+            raise ValueError(f"--name={self.name!r} is invalid: expected a plain dir name")
+        if self.seeds < 1:
+            raise ValueError(f"--seeds={self.seeds!r} is invalid: expected >= 1")
+        if self.jobs < 1:
+            raise ValueError(f"--jobs={self.jobs!r} is invalid: expected >= 1")
+        if self.frames < self.frames_per_batch:
+            raise ValueError(
+                f"--frames={self.frames!r} is invalid: expected >= one iteration "
+                f"({self.frames_per_batch} frames)"
+            )
+
+    @property
+    def iterations(self) -> int:
+        return math.ceil(self.frames / self.frames_per_batch)
+
+    @property
+    def run_frames(self) -> int:
+        """Frames a run actually trains (whole iterations)."""
+        return self.iterations * self.frames_per_batch
+
+    @property
+    def study_dir(self) -> Path:
+        return self.out / self.name
+
+    @property
+    def runs_dir(self) -> Path:
+        return self.study_dir / "runs"
+
+    @property
+    def eval_dir(self) -> Path:
+        return self.study_dir / "eval"
+
+    @property
+    def figures_dir(self) -> Path:
+        return self.study_dir / "figures"
+
+
+def make_spec(
+    name: str | None = None,
+    out: str | Path = "reports",
+    seeds: int | None = None,
+    frames: int | None = None,
+    jobs: int = 2,
+    quick: bool = False,
+) -> StudySpec:
+    """The default (paper) study, or with ``quick`` the smoke-test one; ``None`` = the
+    preset's value."""
+    if quick:
+        return StudySpec(
+            name=name or "quick",
+            out=Path(out),
+            seeds=seeds if seeds is not None else 2,
+            frames=frames if frames is not None else QUICK_FRAMES,
+            jobs=jobs,
+            quick=True,
+            frames_per_batch=QUICK_FRAMES_PER_BATCH,
+            train_overrides=TRAIN_OVERRIDES + QUICK_TRAIN_OVERRIDES,
+            scenarios=_quick_scenarios(),
+        )
+    return StudySpec(
+        name=name or "paper",
+        out=Path(out),
+        seeds=seeds if seeds is not None else 5,
+        frames=frames if frames is not None else FULL_FRAMES,
+        jobs=jobs,
+    )

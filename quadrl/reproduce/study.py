@@ -1,0 +1,229 @@
+"""The study, phase by phase (train, evaluate, analyse, figures, report), and its command
+line (``scripts/reproduce.py``)."""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import logging
+import os
+import shlex
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from quadrl.reproduce.spec import StudySpec, make_spec
+from quadrl.reproduce.sweep import hydra_path
+
+log = logging.getLogger("quadrl.reproduce")
+
+
+class StudyError(RuntimeError):
+    """The study cannot go on (nothing to evaluate, or a study already in the way)."""
+
+
+def _spec_from_runs(spec: StudySpec, records: list[Any]) -> StudySpec:
+    """With ``--skip-train``: the seeds, frames and iteration size the runs were made with."""
+    from omegaconf import OmegaConf
+
+    ok = [r for r in records if r.ok]
+    frames = max(int(json.loads((r.path / "train_summary.json").read_text())["frames"]) for r in ok)
+    fpb = int(OmegaConf.load(ok[0].path / "config.yaml").collector.frames_per_batch)
+    seeds = max(r.seed for r in ok) + 1
+    return replace(spec, seeds=seeds, frames=frames, frames_per_batch=fpb)
+
+
+def run_study(spec: StudySpec, skip_train: bool = False, command: str = "") -> int:
+    """Run every phase; returns the exit status (0: complete, 1: report written but some
+    run, evaluation or figure failed).
+
+    Raises:
+        StudyError: a new study would write into existing runs, or there is nothing to
+            evaluate.
+    """
+    from quadrl.reproduce.sweep import discover_runs, run_sweeps, sweep_commands
+
+    started = dt.datetime.now().astimezone()
+    spec.study_dir.mkdir(parents=True, exist_ok=True)
+    meta_path = spec.study_dir / "study.json"
+    prev = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
+    phases: dict[str, Any] = {}
+    load_start = _load()
+    sweeps: list[dict[str, Any]] = []
+    t_all = time.perf_counter()
+    if skip_train:
+        records = discover_runs(spec.runs_dir)
+        if not any(r.ok for r in records):
+            raise StudyError(f"--skip-train: no finished runs under {spec.runs_dir}")
+        spec = _spec_from_runs(spec, records)
+        earlier = prev.get("phases", {}).get("train")
+        phases["train"] = (
+            f"skipped (earlier: {earlier:.0f} s)" if isinstance(earlier, int | float) else "skipped"
+        )
+        sweeps = prev.get("sweeps", [])
+        cmds = [s["command"] for s in sweeps] or [shlex.join(c) for c in sweep_commands(spec)]
+    else:
+        if discover_runs(spec.runs_dir):
+            raise StudyError(
+                f"{spec.runs_dir} already holds runs: re-report them with --skip-train, or "
+                "choose another --name (or remove that dir)"
+            )
+        t0 = time.perf_counter()
+        outcomes = run_sweeps(spec)
+        phases["train"] = time.perf_counter() - t0
+        sweeps = [
+            {
+                "command": o.command,
+                "returncode": o.returncode,
+                "log": str(o.log),
+                "wall_time_s": o.wall_time_s,
+            }
+            for o in outcomes
+        ]
+        cmds = [o.command for o in outcomes]
+        records = discover_runs(spec.runs_dir)
+        if not any(r.ok for r in records):
+            _write_meta(meta_path, spec, phases, sweeps, command, started, [])
+            raise StudyError(f"no run finished; see the sweep logs in {spec.study_dir / 'logs'}")
+    load_after_train = _load()
+    from quadrl.reproduce.claims import evaluate_claims
+    from quadrl.reproduce.data import load_study
+    from quadrl.reproduce.evaluate import evaluate_all
+    from quadrl.reproduce.figures import make_figures
+    from quadrl.reproduce.report import claims_text_table, machine_info, write_report
+
+    t0 = time.perf_counter()
+    outcomes_eval = evaluate_all(spec, records)
+    phases["evaluate"] = time.perf_counter() - t0
+    eval_errors = [o for o in outcomes_eval if o["error"]]
+
+    t0 = time.perf_counter()
+    data = load_study(spec, records)
+    claims = evaluate_claims(data)
+    phases["analyse"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    figures = make_figures(data)
+    phases["figures"] = time.perf_counter() - t0
+    phases["total (report writing excluded)"] = time.perf_counter() - t_all
+    if skip_train and isinstance(prev.get("phases", {}).get("train"), int | float):
+        phases["total with the earlier training"] = (
+            phases["total (report writing excluded)"] + prev["phases"]["train"]
+        )
+    meta = {
+        "command": command,
+        "sweep_commands": cmds,
+        "phases": phases,
+        "machine": machine_info(),
+        "eval_errors": eval_errors,
+        "started": started.isoformat(timespec="seconds"),
+        "load_start": load_start,
+        "load_after_train": load_after_train,
+    }
+    report = write_report(data, claims, figures, meta)
+    _write_meta(meta_path, spec, phases, sweeps, command, started, outcomes_eval)
+    print(f"\nreport: {report}")
+    for k, v in phases.items():
+        print(f"  {k}: {v:.1f} s" if isinstance(v, float) else f"  {k}: {v}")
+    print("\n" + claims_text_table(claims))
+    problems = bool(data.failed or eval_errors or any(f.error for f in figures))
+    if not skip_train:
+        problems = problems or any(s["returncode"] != 0 for s in sweeps)
+    return 1 if problems else 0
+
+
+def _load() -> str:
+    try:
+        return f"{os.getloadavg()[0]:.2f}"
+    except OSError:
+        return "n/a"
+
+
+def _write_meta(
+    path: Path,
+    spec: StudySpec,
+    phases: dict[str, Any],
+    sweeps: list[dict[str, Any]],
+    command: str,
+    started: dt.datetime,
+    eval_tasks: list[dict[str, Any]],
+) -> None:
+    from quadrl.evaluation.io import write_json
+
+    prev = json.loads(path.read_text()) if path.is_file() else {}
+    if isinstance(phases.get("train"), str) and "phases" in prev:
+        phases = dict(phases, train=prev["phases"].get("train", phases["train"]))
+    write_json(
+        path,
+        {
+            "spec": {
+                "name": spec.name,
+                "seeds": spec.seeds,
+                "frames": spec.run_frames,
+                "frames_per_batch": spec.frames_per_batch,
+                "iterations": spec.iterations,
+                "jobs": spec.jobs,
+                "quick": spec.quick,
+                "train_overrides": list(spec.train_overrides),
+            },
+            "command": command,
+            "started": started.isoformat(timespec="seconds"),
+            "finished": dt.datetime.now().astimezone().isoformat(timespec="seconds"),
+            "phases": phases,
+            "sweeps": sweeps,
+            "eval_tasks": eval_tasks,
+        },
+    )
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(
+        prog="scripts/reproduce.py",
+        description="Train every variant over N seeds, evaluate them and the PD/PID "
+        "baselines on every scenario, and write reports/<name>/REPORT.md with figures, "
+        "tables and the paper's claims tested (docs/reproduction.md).",
+    )
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="smoke-test budget (2 seeds, 10 small iterations, 4 s scenarios)",
+    )
+    p.add_argument("--seeds", type=int, default=None, help="seeds per variant (default 5)")
+    p.add_argument(
+        "--frames",
+        type=int,
+        default=None,
+        help="frames per run (default 3,276,800 = 100 iterations)",
+    )
+    p.add_argument("--name", default=None, help="study name (default: paper, or quick)")
+    p.add_argument("--out", default="reports", help="parent dir of the study (default reports/)")
+    p.add_argument("--jobs", type=int, default=2, help="parallel jobs, 1 torch thread each")
+    p.add_argument(
+        "--skip-train",
+        action="store_true",
+        help="re-evaluate and re-report the study's existing runs",
+    )
+    return p.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    logging.basicConfig(
+        level=logging.INFO, format="[%(asctime)s][%(name)s][%(levelname)s] %(message)s"
+    )
+    try:
+        spec = make_spec(args.name, args.out, args.seeds, args.frames, args.jobs, args.quick)
+        hydra_path(spec.runs_dir)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    given = sys.argv[1:] if argv is None else argv
+    command = shlex.join(["python", "scripts/reproduce.py", *given])
+    try:
+        return run_study(spec, args.skip_train, command)
+    except StudyError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
