@@ -63,34 +63,56 @@ class EnvConfig:
     beta: float = 0.01
     termination_penalty: float | None = None
     episode_length_s: float = 5.0
-    init_attitude_range_deg: float = 30.0
+    init_attitude_range_deg: float = 40.0
     init_rate_range_deg: float = 0.0
     desired_attitude_deg: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     desired_attitude_range_deg: float | None = None
     randomize_arm_length: list[float] | None = None
 
     def __post_init__(self) -> None:
-        _require(isinstance(self.num_envs, int) and self.num_envs >= 1, "env.num_envs",
-                 self.num_envs, "an int >= 1")
+        _require(
+            isinstance(self.num_envs, int) and self.num_envs >= 1,
+            "env.num_envs",
+            self.num_envs,
+            "an int >= 1",
+        )
         for k in ("alpha", "beta", "init_rate_range_deg"):
             v = getattr(self, k)
             _require(_finite(v) and v >= 0, f"env.{k}", v, "a finite number >= 0")
-        _require(_finite(self.episode_length_s) and self.episode_length_s > 0,
-                 "env.episode_length_s", self.episode_length_s, "> 0")
+        _require(
+            _finite(self.episode_length_s) and self.episode_length_s > 0,
+            "env.episode_length_s",
+            self.episode_length_s,
+            "> 0",
+        )
         limit = self.params.angle_limit_deg
-        _require(_finite(self.init_attitude_range_deg)
-                 and 0 <= self.init_attitude_range_deg <= limit,
-                 "env.init_attitude_range_deg", self.init_attitude_range_deg,
-                 f"in [0, angle_limit_deg={limit}]")
-        _require(len(self.desired_attitude_deg) == 3, "env.desired_attitude_deg",
-                 self.desired_attitude_deg, "three angles in degrees")
+        _require(
+            _finite(self.init_attitude_range_deg) and 0 <= self.init_attitude_range_deg <= limit,
+            "env.init_attitude_range_deg",
+            self.init_attitude_range_deg,
+            f"in [0, angle_limit_deg={limit}]",
+        )
+        _require(
+            len(self.desired_attitude_deg) == 3,
+            "env.desired_attitude_deg",
+            self.desired_attitude_deg,
+            "three angles in degrees",
+        )
         if self.randomize_arm_length is not None:
             r = list(self.randomize_arm_length)
-            _require(len(r) == 2 and all(_finite(x) for x in r) and 0 < r[0] <= r[1],
-                     "env.randomize_arm_length", r, "[low, high] with 0 < low <= high (m)")
+            _require(
+                len(r) == 2 and all(_finite(x) for x in r) and 0 < r[0] <= r[1],
+                "env.randomize_arm_length",
+                r,
+                "[low, high] with 0 < low <= high (m)",
+            )
         if self.termination_penalty is not None:
-            _require(_finite(self.termination_penalty) and self.termination_penalty >= 0,
-                     "env.termination_penalty", self.termination_penalty, "null or >= 0")
+            _require(
+                _finite(self.termination_penalty) and self.termination_penalty >= 0,
+                "env.termination_penalty",
+                self.termination_penalty,
+                "null or >= 0",
+            )
 
 
 @dataclass
@@ -107,10 +129,18 @@ class SasConfig:
             return
         for k in ("k_p", "k_d"):
             v = getattr(self, k)
-            _require(v is not None and len(v) == 3 and all(_finite(x) for x in v),
-                     f"sas.{k}", v, "three finite gains (roll, pitch, yaw)")
-        _require(_finite(self.residual_limit) and self.residual_limit > 0,
-                 "sas.residual_limit", self.residual_limit, "> 0")
+            _require(
+                v is not None and len(v) == 3 and all(_finite(x) for x in v),
+                f"sas.{k}",
+                v,
+                "three finite gains (roll, pitch, yaw)",
+            )
+        _require(
+            _finite(self.residual_limit) and self.residual_limit > 0,
+            "sas.residual_limit",
+            self.residual_limit,
+            "> 0",
+        )
 
     @property
     def enabled(self) -> bool:
@@ -134,18 +164,37 @@ class DwcConfig:
     reuse_max_deviation: float = 0.1
 
     def __post_init__(self) -> None:
-        _require(self.aggregation in AGGREGATIONS, "algo.dwc.aggregation", self.aggregation,
-                 f"one of {AGGREGATIONS}")
-        _require(_finite(self.is_target) and self.is_target > 0, "algo.dwc.is_target",
-                 self.is_target, "> 0")
-        _require(_finite(self.is_factor) and self.is_factor > 1, "algo.dwc.is_factor",
-                 self.is_factor, "> 1")
-        _require(0 < self.alpha_is_min <= self.alpha_is_init <= self.alpha_is_max,
-                 "algo.dwc.alpha_is_init", self.alpha_is_init,
-                 "alpha_is_min <= alpha_is_init <= alpha_is_max, all > 0")
+        _require(
+            self.aggregation in AGGREGATIONS,
+            "algo.dwc.aggregation",
+            self.aggregation,
+            f"one of {AGGREGATIONS}",
+        )
+        _require(
+            _finite(self.is_target) and self.is_target > 0,
+            "algo.dwc.is_target",
+            self.is_target,
+            "> 0",
+        )
+        _require(
+            _finite(self.is_factor) and self.is_factor > 1,
+            "algo.dwc.is_factor",
+            self.is_factor,
+            "> 1",
+        )
+        _require(
+            0 < self.alpha_is_min <= self.alpha_is_init <= self.alpha_is_max,
+            "algo.dwc.alpha_is_init",
+            self.alpha_is_init,
+            "alpha_is_min <= alpha_is_init <= alpha_is_max, all > 0",
+        )
         _require(self.reuse_capacity >= 1, "algo.dwc.reuse_capacity", self.reuse_capacity, ">= 1")
-        _require(_finite(self.reuse_max_deviation) and self.reuse_max_deviation > 0,
-                 "algo.dwc.reuse_max_deviation", self.reuse_max_deviation, "> 0")
+        _require(
+            _finite(self.reuse_max_deviation) and self.reuse_max_deviation > 0,
+            "algo.dwc.reuse_max_deviation",
+            self.reuse_max_deviation,
+            "> 0",
+        )
 
 
 @dataclass
@@ -165,8 +214,12 @@ class AlgoConfig:
 
     def __post_init__(self) -> None:
         _require(self.loss in LOSSES, "algo.loss", self.loss, f"one of {LOSSES}")
-        _require(_finite(self.clip_epsilon) and 0 < self.clip_epsilon < 1, "algo.clip_epsilon",
-                 self.clip_epsilon, "0 < clip_epsilon < 1")
+        _require(
+            _finite(self.clip_epsilon) and 0 < self.clip_epsilon < 1,
+            "algo.clip_epsilon",
+            self.clip_epsilon,
+            "0 < clip_epsilon < 1",
+        )
         for k in ("entropy_coeff", "critic_coeff"):
             v = getattr(self, k)
             _require(_finite(v) and v >= 0, f"algo.{k}", v, ">= 0")
@@ -187,31 +240,44 @@ class ModelConfig:
     init_std: float = 0.5
 
     def __post_init__(self) -> None:
-        _require(self.hidden >= 1 and self.depth >= 1, "model.hidden/depth",
-                 (self.hidden, self.depth), ">= 1")
-        _require(self.init in ("orthogonal", "normal"), "model.init", self.init,
-                 "'orthogonal' or 'normal'")
-        _require(_finite(self.init_std) and self.init_std > 0, "model.init_std", self.init_std,
-                 "> 0")
+        _require(
+            self.hidden >= 1 and self.depth >= 1,
+            "model.hidden/depth",
+            (self.hidden, self.depth),
+            ">= 1",
+        )
+        _require(
+            self.init in ("orthogonal", "normal"),
+            "model.init",
+            self.init,
+            "'orthogonal' or 'normal'",
+        )
+        _require(
+            _finite(self.init_std) and self.init_std > 0, "model.init_std", self.init_std, "> 0"
+        )
 
 
 @dataclass
 class OptimConfig:
     lr: float = 3e-4
     max_grad_norm: float = 0.5
-    anneal_lr: bool = False
+    anneal_lr: bool = True
     eps: float = 1e-5
 
     def __post_init__(self) -> None:
         _require(_finite(self.lr) and self.lr > 0, "optim.lr", self.lr, "a finite number > 0")
-        _require(_finite(self.max_grad_norm) and self.max_grad_norm > 0, "optim.max_grad_norm",
-                 self.max_grad_norm, "> 0")
+        _require(
+            _finite(self.max_grad_norm) and self.max_grad_norm > 0,
+            "optim.max_grad_norm",
+            self.max_grad_norm,
+            "> 0",
+        )
         _require(_finite(self.eps) and self.eps > 0, "optim.eps", self.eps, "> 0")
 
 
 @dataclass
 class CollectorConfig:
-    total_frames: int = 2_000_000
+    total_frames: int = 1_048_576
     frames_per_batch: int = 32_768
 
     def __post_init__(self) -> None:
@@ -231,15 +297,23 @@ class LoggerConfig:
     log_every: int = 1
 
     def __post_init__(self) -> None:
-        _require(self.backend in ("csv", "wandb", "none"), "logger.backend", self.backend,
-                 "one of csv, wandb, none")
-        _require(self.mode in ("offline", "online", "disabled"), "logger.mode", self.mode,
-                 "one of offline, online, disabled")
+        _require(
+            self.backend in ("csv", "wandb", "none"),
+            "logger.backend",
+            self.backend,
+            "one of csv, wandb, none",
+        )
+        _require(
+            self.mode in ("offline", "online", "disabled"),
+            "logger.mode",
+            self.mode,
+            "one of offline, online, disabled",
+        )
 
 
 @dataclass
 class CheckpointConfig:
-    every_iters: int = 10
+    every_iters: int = 8
 
     def __post_init__(self) -> None:
         _require(self.every_iters >= 1, "checkpoint.every_iters", self.every_iters, ">= 1")
@@ -269,16 +343,26 @@ class TrainConfig:
     eval: EvalConfig = field(default_factory=EvalConfig)
 
     def __post_init__(self) -> None:
-        _require(self.device.split(":")[0] in DEVICES_PREFIX, "device", self.device,
-                 "cpu, cuda, cuda:N or mps")
+        _require(
+            self.device.split(":")[0] in DEVICES_PREFIX,
+            "device",
+            self.device,
+            "cpu, cuda, cuda:N or mps",
+        )
         if self.torch_threads is not None:
             _require(self.torch_threads >= 1, "torch_threads", self.torch_threads, ">= 1 or null")
-        _require(self.collector.frames_per_batch % self.env.num_envs == 0,
-                 "collector.frames_per_batch", self.collector.frames_per_batch,
-                 f"a multiple of env.num_envs={self.env.num_envs}")
-        _require(self.collector.frames_per_batch % self.algo.num_minibatches == 0,
-                 "algo.num_minibatches", self.algo.num_minibatches,
-                 f"a divisor of collector.frames_per_batch={self.collector.frames_per_batch}")
+        _require(
+            self.collector.frames_per_batch % self.env.num_envs == 0,
+            "collector.frames_per_batch",
+            self.collector.frames_per_batch,
+            f"a multiple of env.num_envs={self.env.num_envs}",
+        )
+        _require(
+            self.collector.frames_per_batch % self.algo.num_minibatches == 0,
+            "algo.num_minibatches",
+            self.algo.num_minibatches,
+            f"a divisor of collector.frames_per_batch={self.collector.frames_per_batch}",
+        )
 
     @property
     def variant(self) -> str:

@@ -19,7 +19,9 @@ from quadrl import keys
 INITS = ("orthogonal", "normal")
 
 
-def _mlp(in_dim: int, out_dim: int, hidden: int, depth: int, out_gain: float, init: str) -> nn.Sequential:
+def _mlp(
+    in_dim: int, out_dim: int, hidden: int, depth: int, out_gain: float, init: str
+) -> nn.Sequential:
     layers: list[nn.Module] = []
     dim = in_dim
     for _ in range(depth):
@@ -67,6 +69,8 @@ class GaussianHead(nn.Module):
         if not init_std > 0:
             raise ValueError(f"init_std must be > 0, got {init_std!r}")
         act_dim = low.numel()
+        self.center: Tensor
+        self.half_width: Tensor
         self.register_buffer("center", (high + low).flatten() / 2.0)
         self.register_buffer("half_width", (high - low).flatten() / 2.0)
         if per_rotor:
@@ -91,9 +95,7 @@ class PerDimensionLogProb(nn.Module):
         return torch.distributions.Normal(loc, scale).log_prob(action)
 
 
-def build_actor(
-    action_spec, obs_dim: int = 6, **head_kwargs
-) -> ProbabilisticActor:
+def build_actor(action_spec, obs_dim: int = 6, **head_kwargs) -> ProbabilisticActor:
     """Gaussian actor reading ``"observation"``, writing ``"action"`` and the joint
     ``"action_log_prob"`` (an ``IndependentNormal``, so stock ``ClipPPOLoss`` is plain PPO).
 
@@ -128,7 +130,9 @@ def collection_policy(actor: ProbabilisticActor) -> TensorDictSequential:
     return TensorDictSequential(actor, store)
 
 
-def build_critic(obs_dim: int = 6, hidden: int = 64, depth: int = 2, init: str = "orthogonal") -> ValueOperator:
+def build_critic(
+    obs_dim: int = 6, hidden: int = 64, depth: int = 2, init: str = "orthogonal"
+) -> ValueOperator:
     """State-value network ``"observation" -> "state_value"`` ``(*B, 1)``."""
     if init not in INITS:
         raise ValueError(f"init must be one of {INITS}, got {init!r}")

@@ -89,7 +89,9 @@ def pd_torque(error: Tensor, rates: Tensor, gains: PDGains) -> Tensor:
 
 
 @functools.lru_cache(maxsize=64)
-def _gain_tensors(gains: PDGains, device: torch.device, dtype: torch.dtype) -> tuple[Tensor, Tensor]:
+def _gain_tensors(
+    gains: PDGains, device: torch.device, dtype: torch.dtype
+) -> tuple[Tensor, Tensor]:
     # built once per (gains, device, dtype): torch.tensor() on every step costs more than the law
     return (
         torch.tensor(gains.k_p, device=device, dtype=dtype),
@@ -97,8 +99,6 @@ def _gain_tensors(gains: PDGains, device: torch.device, dtype: torch.dtype) -> t
     )
 
 
-def pd_throttle(
-    error: Tensor, rates: Tensor, gains: PDGains, total_lift: ParamValue
-) -> Tensor:
+def pd_throttle(error: Tensor, rates: Tensor, gains: PDGains, total_lift: ParamValue) -> Tensor:
     """``k(s)`` of Eqs. (16)-(17): unclipped rotor throttles ``(*B, 4)``."""
     return mix(pd_torque(error, rates, gains), total_lift)

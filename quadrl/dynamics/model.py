@@ -51,10 +51,13 @@ class DynamicsCoefficients:
     ) -> DynamicsCoefficients:
         # Fold in float64 whatever the inputs, then round once to ``dtype``: a value given
         # as a float or as a per-env tensor must give the same coefficient bit for bit.
-        p = p.replace(**{
-            k: getattr(p, k).double() for k in QuadrotorParams.physical_fields()
-            if isinstance(getattr(p, k), torch.Tensor)
-        })
+        p = p.replace(
+            **{
+                k: getattr(p, k).double()
+                for k in QuadrotorParams.physical_fields()
+                if isinstance(getattr(p, k), torch.Tensor)
+            }
+        )
         w2 = p.omega_max**2
         ix, iy, iz = p.inertia_x, p.inertia_y, p.inertia_z
         values = {
@@ -138,6 +141,12 @@ def step_params(
     """Convenience: :func:`integrate` with coefficients built from ``params``."""
     c = DynamicsCoefficients.from_params(params, attitude.device, attitude.dtype)
     return integrate(
-        attitude, rates, throttle, c, params.dt, params.rate_limit, params.integrator,
+        attitude,
+        rates,
+        throttle,
+        c,
+        params.dt,
+        params.rate_limit,
+        params.integrator,
         params.substeps,
     )

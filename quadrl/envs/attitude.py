@@ -99,7 +99,8 @@ class QuadrotorAttitudeEnv(EnvBase):
         if n is not None and n != num_envs:
             raise ValueError(f"params hold per-env tensors of length {n}, but num_envs={num_envs}")
         self._param_tensors = {
-            name: self._per_env(getattr(self.params, name)) for name in QuadrotorParams.physical_fields()
+            name: self._per_env(getattr(self.params, name))
+            for name in QuadrotorParams.physical_fields()
         }
         self.randomize = dict(randomize or {})
         for name, bounds in self.randomize.items():
@@ -125,11 +126,15 @@ class QuadrotorAttitudeEnv(EnvBase):
             if initial_attitude_deg is None
             else self._angles_rad("initial_attitude_deg", initial_attitude_deg, limit_deg)
         )
-        self.desired_attitude = self._angles_rad("desired_attitude_deg", desired_attitude_deg, limit_deg)
+        self.desired_attitude = self._angles_rad(
+            "desired_attitude_deg", desired_attitude_deg, limit_deg
+        )
         self.desired_attitude_range = (
             None
             if desired_attitude_range_deg is None
-            else self._range_rad("desired_attitude_range_deg", desired_attitude_range_deg, limit_deg)
+            else self._range_rad(
+                "desired_attitude_range_deg", desired_attitude_range_deg, limit_deg
+            )
         )
         max_desired = (
             float(self.desired_attitude_range.max())
@@ -138,9 +143,10 @@ class QuadrotorAttitudeEnv(EnvBase):
         )
         # Worst reward of one step inside the envelope: every error component at most
         # angle_limit + |desired|, every rate at most rate_limit.
-        self.worst_step_reward = self.alpha * math.sqrt(3.0) * (
-            self.params.angle_limit + max_desired
-        ) + self.beta * 3.0 * self.params.rate_limit**2
+        self.worst_step_reward = (
+            self.alpha * math.sqrt(3.0) * (self.params.angle_limit + max_desired)
+            + self.beta * 3.0 * self.params.rate_limit**2
+        )
         self.termination_penalty = termination_penalty
 
         # observation = [error, rates] * scale: normalised by the envelope and the rate limit
@@ -168,13 +174,17 @@ class QuadrotorAttitudeEnv(EnvBase):
     def _varies(self) -> bool:
         return bool(self.randomize) or self.params.batch_size is not None
 
-    def _range_rad(self, name: str, value: float | Sequence[float], limit_deg: float) -> torch.Tensor:
+    def _range_rad(
+        self, name: str, value: float | Sequence[float], limit_deg: float
+    ) -> torch.Tensor:
         t = torch.as_tensor(value, dtype=self.state_dtype, device=self.device)
         t = t.expand(3) if t.ndim == 0 else t
         if t.shape != (3,) or not bool(torch.isfinite(t).all()) or bool((t < 0).any()):
             raise ValueError(f"{name} must be one or three finite values >= 0, got {value!r}")
         if bool((t > limit_deg).any()):
-            raise ValueError(f"{name} must not exceed the angle limit {limit_deg:g} deg, got {value!r}")
+            raise ValueError(
+                f"{name} must not exceed the angle limit {limit_deg:g} deg, got {value!r}"
+            )
         return torch.deg2rad(t)
 
     def _angles_rad(self, name: str, value: AngleSpec, limit_deg: float) -> torch.Tensor:
@@ -183,7 +193,8 @@ class QuadrotorAttitudeEnv(EnvBase):
             t = t.expand(self.num_envs, 3)
         if t.shape != (self.num_envs, 3):
             raise ValueError(
-                f"{name} must have shape (3,) or (num_envs={self.num_envs}, 3), got {tuple(t.shape)}"
+                f"{name} must have shape (3,) or (num_envs={self.num_envs}, 3), "
+                f"got {tuple(t.shape)}"
             )
         if not bool(torch.isfinite(t).all()):
             raise ValueError(f"{name} must be finite, got {value!r}")
@@ -233,11 +244,13 @@ class QuadrotorAttitudeEnv(EnvBase):
     def _reset(self, tensordict: TensorDictBase | None, **kwargs) -> TensorDictBase:
         n = self.num_envs
         mask = None
-        if tensordict is not None and "_reset" in tensordict.keys():
+        if tensordict is not None and "_reset" in tensordict.keys():  # noqa: SIM118
             mask = tensordict.get("_reset").reshape(n)
         if self.randomize:
             for name, (low, high) in self.randomize.items():
-                u = torch.rand(n, generator=self._generator, device=self.device, dtype=self.state_dtype)
+                u = torch.rand(
+                    n, generator=self._generator, device=self.device, dtype=self.state_dtype
+                )
                 draw = low + (high - low) * u.double()
                 cur = self._param_tensors[name]
                 self._param_tensors[name] = draw if mask is None else torch.where(mask, draw, cur)
@@ -345,10 +358,20 @@ class QuadrotorAttitudeEnv(EnvBase):
 
 
 def _check_nonneg(name: str, value: float) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value < 0:
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, int | float)
+        or not math.isfinite(value)
+        or value < 0
+    ):
         raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
 
 
 def _check_positive(name: str, value: float) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, int | float)
+        or not math.isfinite(value)
+        or value <= 0
+    ):
         raise ValueError(f"{name} must be a finite number > 0, got {value!r}")

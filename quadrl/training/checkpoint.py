@@ -45,8 +45,10 @@ def resolve_checkpoint(path: str | Path) -> Path:
     if p.is_dir():
         p = p / CHECKPOINT_NAME
     if not p.is_file():
-        raise FileNotFoundError(f"checkpoint not found: {path!s} (expected a file or a run dir "
-                                f"containing {CHECKPOINT_NAME})")
+        raise FileNotFoundError(
+            f"checkpoint not found: {path!s} (expected a file or a run dir "
+            f"containing {CHECKPOINT_NAME})"
+        )
     return p
 
 
@@ -85,12 +87,20 @@ class LoadedPolicy:
     name: str
     frames: int
 
-    def make_env(self, num_envs: int, device: str | torch.device = "cpu", **kwargs: Any) -> TransformedEnv:
+    def make_env(
+        self, num_envs: int, device: str | torch.device = "cpu", **kwargs: Any
+    ) -> TransformedEnv:
         """An env with the same SAS as in training; ``kwargs`` go to ``make_base_env``."""
         from quadrl.training.factory import make_env
 
-        return make_env(self.config.env, self.config.sas, device, num_envs=num_envs,
-                        track_returns=False, **kwargs)
+        return make_env(
+            self.config.env,
+            self.config.sas,
+            device,
+            num_envs=num_envs,
+            track_returns=False,
+            **kwargs,
+        )
 
 
 def deterministic_policy(actor) -> TensorDictSequential:

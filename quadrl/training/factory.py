@@ -92,7 +92,7 @@ def make_env(
 
 def make_loss(algo: AlgoConfig, actor, critic) -> LossModule:
     """``ClipPPOLoss`` (joint ratio) or :class:`DimensionWiseClipPPOLoss` (DISC)."""
-    common = {
+    common: dict[str, Any] = {
         "clip_epsilon": algo.clip_epsilon,
         "entropy_bonus": algo.entropy_coeff > 0,
         "entropy_coeff": algo.entropy_coeff,

@@ -12,9 +12,9 @@ import logging
 import math
 import time
 from collections import defaultdict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from collections.abc import Callable
 from typing import Any
 
 import torch
@@ -79,7 +79,9 @@ def train(
     payload = load_checkpoint(cfg.resume, map_location=device) if cfg.resume else None
     env = make_env(cfg.env, cfg.sas, device, seed=cfg.seed)
     actor = build_actor(env.action_spec, **model_kwargs(cfg.model)).to(device)
-    critic = build_critic(hidden=cfg.model.hidden, depth=cfg.model.depth, init=cfg.model.init).to(device)
+    critic = build_critic(hidden=cfg.model.hidden, depth=cfg.model.depth, init=cfg.model.init).to(
+        device
+    )
     loss_module = make_loss(cfg.algo, actor, critic)
     advantage = GAE(
         gamma=cfg.algo.gamma, lmbda=cfg.algo.lmbda, value_network=critic, average_gae=False
@@ -97,8 +99,7 @@ def train(
         truncate_csv(run_dir, frames)
     if iteration >= n_iters:
         raise ConfigError(
-            f"resume={cfg.resume!r} is invalid: that run already finished its "
-            f"{n_iters} iterations"
+            f"resume={cfg.resume!r} is invalid: that run already finished its {n_iters} iterations"
         )
 
     collector = Collector(
@@ -128,16 +129,26 @@ def train(
             gamma=cfg.algo.gamma,
             lmbda=cfg.algo.lmbda,
         )
-    logger = RunLogger(cfg.logger, run_dir, run_dir.name,
-                       {**(config_container or {}), "variant": cfg.variant}, wandb_id)
+    logger = RunLogger(
+        cfg.logger,
+        run_dir,
+        run_dir.name,
+        {**(config_container or {}), "variant": cfg.variant},
+        wandb_id,
+    )
     ckpt_path = run_dir / CHECKPOINT_NAME
     history: list[dict[str, float]] = []
     episodes = EpisodeWindow(cfg.env.num_envs)
     if payload is not None:
         episodes.returns, episodes.lengths, episodes.crashed = payload["episodes"]
     start_time, start_frames = time.perf_counter(), frames
-    bar = tqdm(total=n_iters * fpb, initial=frames, unit="frames", disable=not cfg.progress,
-               dynamic_ncols=True)
+    bar = tqdm(
+        total=n_iters * fpb,
+        initial=frames,
+        unit="frames",
+        disable=not cfg.progress,
+        dynamic_ncols=True,
+    )
     try:
         for batch in collector:
             t_update = time.perf_counter()
@@ -161,15 +172,28 @@ def train(
             if iteration % cfg.logger.log_every == 0 or iteration == n_iters:
                 logger.log(stats, step=frames)
             bar.update(batch.numel())
-            bar.set_postfix(fps=f"{stats['fps']:.0f}", ret=f"{stats.get('return_mean', float('nan')):.1f}")
+            bar.set_postfix(
+                fps=f"{stats['fps']:.0f}", ret=f"{stats.get('return_mean', float('nan')):.1f}"
+            )
             stop = max_iterations is not None and len(history) >= max_iterations
             if callback is not None and callback(stats, actor):
                 stop = True
             if iteration % cfg.checkpoint.every_iters == 0 or iteration == n_iters or stop:
                 save_checkpoint(
                     ckpt_path,
-                    _payload(cfg, config_container, loss_module, optim, collector, env,
-                             actor, iteration, frames, logger.wandb_id, episodes),
+                    _payload(
+                        cfg,
+                        config_container,
+                        loss_module,
+                        optim,
+                        collector,
+                        env,
+                        actor,
+                        iteration,
+                        frames,
+                        logger.wandb_id,
+                        episodes,
+                    ),
                 )
             if stop:
                 break
@@ -177,8 +201,9 @@ def train(
         bar.close()
         collector.shutdown()
         logger.close()
-    return TrainResult(run_dir, ckpt_path, frames, iteration, time.perf_counter() - start_time,
-                       history)
+    return TrainResult(
+        run_dir, ckpt_path, frames, iteration, time.perf_counter() - start_time, history
+    )
 
 
 def _update(
@@ -269,8 +294,19 @@ class EpisodeWindow:
         }
 
 
-def _payload(cfg, config_container, loss_module, optim, collector, env, actor, iteration,
-             frames, wandb_id, episodes: EpisodeWindow) -> dict[str, Any]:
+def _payload(
+    cfg,
+    config_container,
+    loss_module,
+    optim,
+    collector,
+    env,
+    actor,
+    iteration,
+    frames,
+    wandb_id,
+    episodes: EpisodeWindow,
+) -> dict[str, Any]:
     base = env.base_env
     return {
         "config": config_container if config_container is not None else _asdict(cfg),

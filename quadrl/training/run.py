@@ -17,8 +17,16 @@ log = logging.getLogger(__name__)
 
 
 # Keys a resumed run may change; everything else comes from the checkpoint's config.
-RESUME_OVERRIDABLE = ("resume", "progress", "device", "torch_threads", "collector.total_frames",
-                      "eval.enabled", "eval.plot", "checkpoint.every_iters")
+RESUME_OVERRIDABLE = (
+    "resume",
+    "progress",
+    "device",
+    "torch_threads",
+    "collector.total_frames",
+    "eval.enabled",
+    "eval.plot",
+    "checkpoint.every_iters",
+)
 
 
 def prepare(
@@ -52,7 +60,7 @@ def prepare(
         resume_dir = ckpt.parent
     container = OmegaConf.to_container(cfg, resolve=True)
     assert isinstance(container, dict)
-    return typed, container, resume_dir
+    return typed, {str(k): v for k, v in container.items()}, resume_dir
 
 
 def run(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = None) -> dict[str, Any]:

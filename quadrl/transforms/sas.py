@@ -83,4 +83,3 @@ class StabilityAugmentationTransform(Transform):
         return Bounded(
             -lim, lim, action_spec.shape, device=action_spec.device, dtype=action_spec.dtype
         )
-

@@ -70,9 +70,11 @@ def test_missing_resume_checkpoint_is_reported(compose_cfg, tmp_path):
 def test_bad_overrides_exit_nonzero_without_traceback(override, needle, tmp_path):
     env = {**os.environ, "WANDB_MODE": "disabled"}
     proc = subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / "train.py"), override,
-         f"hydra.run.dir={tmp_path}"],
-        capture_output=True, text=True, env=env, timeout=120,
+        [sys.executable, str(ROOT / "scripts" / "train.py"), override, f"hydra.run.dir={tmp_path}"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
     )
     out = proc.stdout + proc.stderr
     assert proc.returncode != 0

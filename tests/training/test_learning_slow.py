@@ -15,8 +15,12 @@ from quadrl.training.run import prepare
 @pytest.mark.parametrize("seed", [0])
 def test_ppo_reaches_tracking_mae_below_one_degree(compose_cfg, tmp_path, seed):
     cfg = compose_cfg(
-        "algo=ppo", "logger=csv", "progress=false", "eval.enabled=false",
-        "collector.total_frames=3_000_000", f"seed={seed}",
+        "algo=ppo",
+        "logger=csv",
+        "progress=false",
+        "eval.enabled=false",
+        "collector.total_frames=3_000_000",
+        f"seed={seed}",
     )
     typed, container, _ = prepare(cfg)
     train(typed, tmp_path, container)

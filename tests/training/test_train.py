@@ -31,8 +31,12 @@ def test_short_training_improves_every_variant(compose_cfg, tiny, tmp_path, algo
     # learn to stop crashing (episodes get longer); with SAS it must improve on the PD law
     # it starts from (return goes up). Measured margins are several times these thresholds.
     cfg = compose_cfg(
-        *tiny, f"algo={algo}", "env.episode_length_s=1.0", "collector.total_frames=163840",
-        "checkpoint.every_iters=100", "optim.lr=1e-3",
+        *tiny,
+        f"algo={algo}",
+        "env.episode_length_s=1.0",
+        "collector.total_frames=163840",
+        "checkpoint.every_iters=100",
+        "optim.lr=1e-3",
     )
     typed, container, _ = prepare(cfg)
     result = train(typed, tmp_path, container)
@@ -81,8 +85,14 @@ def test_resume_refuses_overrides_that_change_the_run(compose_cfg, tiny, tmp_pat
 def test_killed_run_resumes_to_completion(tiny, tmp_path):
     """SIGKILL a training process after its first checkpoint, then resume it."""
     run_dir = tmp_path / "run"
-    args = [sys.executable, str(ROOT / "scripts" / "train.py"), *tiny, "algo=ppo",
-            "collector.total_frames=40960", f"hydra.run.dir={run_dir}"]
+    args = [
+        sys.executable,
+        str(ROOT / "scripts" / "train.py"),
+        *tiny,
+        "algo=ppo",
+        "collector.total_frames=40960",
+        f"hydra.run.dir={run_dir}",
+    ]
     env = {**os.environ, "WANDB_MODE": "disabled"}
     proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
     ckpt = run_dir / "checkpoint.pt"
@@ -95,15 +105,24 @@ def test_killed_run_resumes_to_completion(tiny, tmp_path):
     killed_at = load_checkpoint(ckpt)["iteration"]
     assert killed_at < 20, "the run finished before it could be killed"
     done = subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / "train.py"), f"resume={run_dir}",
-         f"hydra.run.dir={tmp_path / 'resume_invocation'}"],
-        capture_output=True, text=True, env=env, timeout=300,
+        [
+            sys.executable,
+            str(ROOT / "scripts" / "train.py"),
+            f"resume={run_dir}",
+            f"hydra.run.dir={tmp_path / 'resume_invocation'}",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
     )
     assert done.returncode == 0, done.stderr[-2000:]
     final = load_checkpoint(ckpt)
     assert final["iteration"] == 20 and final["frames"] == 40960
-    steps = [int(line.split(",")[0]) for line in
-             (run_dir / "logs/train/scalars/loss_critic.csv").read_text().split()]
+    steps = [
+        int(line.split(",")[0])
+        for line in (run_dir / "logs/train/scalars/loss_critic.csv").read_text().split()
+    ]
     assert steps == sorted(set(steps)) and steps[-1] == 40960
 
 
