@@ -10,7 +10,7 @@ defaults:
 
 seed: 0
 device: cpu
-torch_threads: null       # null: torch's default; sweeps with joblib set 1
+torch_threads: 1          # 1 measured fastest on 2 cores (2 threads collapse under any other load); null = torch default
 resume: null              # path to a checkpoint.pt (or its run dir) to continue
 progress: true
 

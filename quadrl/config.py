@@ -329,7 +329,7 @@ class EvalConfig:
 class TrainConfig:
     seed: int = 0
     device: str = "cpu"
-    torch_threads: int | None = None
+    torch_threads: int | None = 1
     resume: str | None = None
     progress: bool = True
     env: EnvConfig = field(default_factory=EnvConfig)

@@ -24,8 +24,10 @@ from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacem
 from torchrl.objectives.value import GAE
 from tqdm.auto import tqdm
 
+from quadrl import keys
 from quadrl.config import ConfigError, TrainConfig
 from quadrl.models import build_actor, build_critic, collection_policy
+from quadrl.objectives import ON_POLICY
 from quadrl.training.checkpoint import CHECKPOINT_NAME, load_checkpoint, save_checkpoint
 from quadrl.training.factory import make_env, make_loss, model_kwargs
 from quadrl.training.logger import RunLogger, truncate_csv
@@ -206,6 +208,18 @@ def train(
     )
 
 
+_LOSS_KEYS = (
+    keys.OBSERVATION,
+    "action",
+    "action_log_prob",
+    keys.LOG_PROB_DIMS,
+    "advantage",
+    "value_target",
+    "state_value",
+    ON_POLICY,
+)
+
+
 def _update(
     cfg: TrainConfig, batch, advantage, loss_module, optim, replay, reuse=None
 ) -> dict[str, float]:
@@ -224,6 +238,8 @@ def _update(
         reuse.add(batch)
         data = reuse.gather(loss_module.actor_network, loss_module.critic_network)
         extra["reused_batches"] = float(len(data) // batch.numel() - 1)
+    # only what the losses read: indexing a minibatch out of every collected key costs more
+    data = data.select(*_LOSS_KEYS, strict=False)
     if len(data) > replay.storage.max_size:
         replay = ReplayBuffer(
             storage=LazyTensorStorage(len(data), device=data.device),
