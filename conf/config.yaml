@@ -28,7 +28,7 @@ optim:
   eps: 1.0e-5
 
 collector:
-  total_frames: 1_048_576 # budget of the default main job (about a minute on 2 cores)
+  total_frames: 3_276_800 # 100 iterations: the main job trains in about 40 s on 2 cores
   frames_per_batch: 32_768
 
 checkpoint:

@@ -277,7 +277,7 @@ class OptimConfig:
 
 @dataclass
 class CollectorConfig:
-    total_frames: int = 1_048_576
+    total_frames: int = 3_276_800
     frames_per_batch: int = 32_768
 
     def __post_init__(self) -> None:
