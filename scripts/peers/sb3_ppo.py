@@ -1,0 +1,152 @@
+"""Stable-Baselines3's PPO over a batched ``VecEnv`` of the same task, used only as a
+reference point by ``scripts/bench_train.py`` (``pip install stable-baselines3``; not a
+quadrl dependency).
+
+The ``VecEnv`` steps all envs at once with :class:`peers.vec_env.BatchedAttitudeEnv`. SB3
+samples an unbounded Gaussian and clips it to the action space, so the space is
+``[-1, 1]^4`` and the wrapper applies ``throttle = 0.5 + 0.5 a``: the same parameterisation
+as quadrl's actor (mean ``0.5 + 0.5 net(obs)``, std ``0.5 exp(log_std)`` in throttle
+units). Truncations carry ``TimeLimit.truncated`` and ``terminal_observation`` so that SB3
+bootstraps through them, as quadrl's GAE does. Hyperparameters come from the quadrl run's
+``TrainConfig`` (2 x 64 tanh nets, orthogonal init, n_steps = frames_per_batch / num_envs,
+batch_size = frames_per_batch / num_minibatches, linear learning-rate decay).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.vec_env import VecEnv
+
+from peers.vec_env import BatchedAttitudeEnv
+from quadrl.config import TrainConfig
+
+
+class TorchAttitudeVecEnv(VecEnv):
+    """SB3 ``VecEnv`` over :class:`BatchedAttitudeEnv` (one batched torch step per call)."""
+
+    def __init__(self, env: BatchedAttitudeEnv) -> None:
+        self.env = env
+        obs_space = gym.spaces.Box(-np.inf, np.inf, (6,), np.float32)
+        act_space = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
+        super().__init__(env.n, obs_space, act_space)
+        self._actions: np.ndarray | None = None
+
+    def reset(self) -> np.ndarray:
+        return self.env.reset().numpy()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = actions
+
+    def step_wait(self):
+        throttle = 0.5 + 0.5 * torch.as_tensor(self._actions, dtype=torch.float32)
+        obs, reward, term, trunc, final_obs = self.env.step(throttle)
+        done = (term | trunc).numpy()
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        if done.any():
+            final = final_obs.numpy()
+            only_trunc = (trunc & ~term).numpy()
+            for i in np.flatnonzero(done):
+                infos[i] = {
+                    "terminal_observation": final[i],
+                    "TimeLimit.truncated": bool(only_trunc[i]),
+                }
+        return obs.numpy(), reward.numpy(), done, infos
+
+    def close(self) -> None:
+        pass
+
+    def get_attr(self, attr_name, indices=None):
+        return [getattr(self, attr_name)] * self.num_envs
+
+    def set_attr(self, attr_name, value, indices=None) -> None:
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name, *args, indices=None, **kwargs):
+        return [getattr(self, method_name)(*args, **kwargs)] * self.num_envs
+
+    def env_is_wrapped(self, wrapper_class, indices=None):
+        return [False] * self.num_envs
+
+    def seed(self, seed: int | None = None):
+        return [None] * self.num_envs
+
+
+class _IterationCallback(BaseCallback):
+    """Calls ``fn(stats, policy)`` at the start of every rollout after the first, i.e.
+    after each update; a True return stops ``learn`` at the next env step."""
+
+    def __init__(self, fn: Callable[[dict[str, float], Any], bool], frames_per_batch: int):
+        super().__init__()
+        self.fn, self.fpb = fn, frames_per_batch
+        self.iteration, self.stop, self.start = 0, False, time.perf_counter()
+
+    def _on_rollout_start(self) -> None:
+        if self.num_timesteps == 0:
+            return
+        self.iteration += 1
+        stats = {
+            "iteration": self.iteration,
+            "frames": self.num_timesteps,
+            "fps": self.num_timesteps / (time.perf_counter() - self.start),
+        }
+        self.stop = bool(self.fn(stats, self.model.policy))
+
+    def _on_step(self) -> bool:
+        return not self.stop
+
+
+def mean_throttle(policy, obs: torch.Tensor) -> torch.Tensor:
+    """Deterministic throttle of an SB3 policy, ``(*B, 4)``."""
+    with torch.no_grad():
+        action = policy._predict(obs, deterministic=True).clamp(-1.0, 1.0)
+    return 0.5 + 0.5 * action
+
+
+def train(
+    cfg: TrainConfig, callback: Callable[[dict[str, float], Any], bool] | None = None
+) -> dict[str, float]:
+    """Train SB3's PPO on ``cfg``'s task and hyperparameters; ``callback(stats, policy)``
+    after every update, True stops. Returns frames and wall time."""
+    if cfg.sas.enabled or cfg.algo.loss != "clip":
+        raise ValueError("the SB3 peer implements only plain PPO without SAS")
+    if cfg.torch_threads is not None:
+        torch.set_num_threads(cfg.torch_threads)
+    a, fpb = cfg.algo, cfg.collector.frames_per_batch
+    lr = cfg.optim.lr
+    model = PPO(
+        "MlpPolicy",
+        TorchAttitudeVecEnv(BatchedAttitudeEnv(cfg.env, seed=cfg.seed)),
+        learning_rate=(lambda progress: lr * progress) if cfg.optim.anneal_lr else lr,
+        n_steps=fpb // cfg.env.num_envs,
+        batch_size=fpb // a.num_minibatches,
+        n_epochs=a.num_epochs,
+        gamma=a.gamma,
+        gae_lambda=a.lmbda,
+        clip_range=a.clip_epsilon,
+        ent_coef=a.entropy_coeff,
+        vf_coef=a.critic_coeff,
+        max_grad_norm=cfg.optim.max_grad_norm,
+        normalize_advantage=a.normalize_advantage,
+        policy_kwargs={
+            "net_arch": {"pi": [cfg.model.hidden] * 2, "vf": [cfg.model.hidden] * 2},
+            "activation_fn": torch.nn.Tanh,
+            "log_std_init": math.log(cfg.model.init_std),
+            "optimizer_kwargs": {"eps": cfg.optim.eps},
+        },
+        seed=cfg.seed,
+        device="cpu",
+        verbose=0,
+    )
+    cb = _IterationCallback(callback or (lambda s, p: False), fpb)
+    start = time.perf_counter()
+    model.learn(total_timesteps=cfg.collector.total_frames, callback=cb)
+    return {"frames": model.num_timesteps, "wall_s": time.perf_counter() - start}
