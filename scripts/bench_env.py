@@ -32,6 +32,7 @@ from unittest import mock
 import tensordict
 import torch
 import torchrl
+from _benchdoc import write_section  # scripts/ is on sys.path when run as a script
 from tensordict import TensorDict, TensorDictBase
 from torchrl.collectors import Collector
 from torchrl.envs import TransformedEnv
@@ -44,7 +45,6 @@ from quadrl.envs import QuadrotorAttitudeEnv
 from quadrl.transforms import StabilityAugmentationTransform
 
 SECTION = "## Environment throughput"
-BEGIN, END = "<!-- bench_env.py: begin -->", "<!-- bench_env.py: end -->"
 DEFAULT_STEPS = {1: 2000, 256: 1000, 4096: 300, 65536: 40}
 
 
@@ -565,26 +565,7 @@ def main() -> None:
     print()
     print(block)
     if args.write:
-        write_section(args.write, block)
-
-
-def write_section(path: str, block: str) -> None:
-    """Put ``block`` between the markers of the 'Environment throughput' section.
-
-    The hand-written text of the section and the other sections are left alone; the
-    section (with its markers) is appended if missing.
-    """
-    text = "# Benchmarks\n"
-    if os.path.exists(path):
-        with open(path) as f:
-            text = f.read()
-    generated = f"{BEGIN}\n{block}{END}"
-    if BEGIN in text and END in text:
-        text = text[: text.index(BEGIN)] + generated + text[text.index(END) + len(END) :]
-    else:
-        text = text.rstrip("\n") + f"\n\n{SECTION}\n\n{generated}\n"
-    with open(path, "w") as f:
-        f.write(text)
+        write_section(args.write, block, SECTION, "bench_env.py")
 
 
 if __name__ == "__main__":

@@ -56,6 +56,7 @@ from unittest import mock
 
 import torch
 import torchrl
+from _benchdoc import write_section  # scripts/ is on sys.path when run as a script
 from hydra import compose, initialize_config_dir
 from tensordict.nn import TensorDictModule
 
@@ -68,7 +69,6 @@ from quadrl.training.run import prepare
 
 CONF_DIR = str(Path(__file__).resolve().parents[1] / "conf")
 SECTION = "## Training throughput and time to threshold"
-BEGIN, END = "<!-- bench_train.py: begin -->", "<!-- bench_train.py: end -->"
 VARIANTS = ("ppo", "ppo_dwc", "ppo_pd", "ppo_dwc_pd")
 PLAIN = "peer: plain-torch PPO"
 BASE = ["logger=csv", "progress=false", "eval.enabled=false", "checkpoint.every_iters=1000000"]
@@ -473,21 +473,6 @@ def threshold_table(rows: dict[str, dict[str, Any]], cap: int) -> list[str]:
     return out
 
 
-def write_section(path: str, block: str) -> None:
-    """Put ``block`` between this script's markers, leaving every other section alone."""
-    text = "# Benchmarks\n"
-    if os.path.exists(path):
-        with open(path) as f:
-            text = f.read()
-    generated = f"{BEGIN}\n{block}{END}"
-    if BEGIN in text and END in text:
-        text = text[: text.index(BEGIN)] + generated + text[text.index(END) + len(END) :]
-    else:
-        text = text.rstrip("\n") + f"\n\n{SECTION}\n\n{generated}\n"
-    with open(path, "w") as f:
-        f.write(text)
-
-
 # ---------------------------------------------------------------- main
 def main() -> None:
     ap = argparse.ArgumentParser(
@@ -729,7 +714,7 @@ def main() -> None:
     print()
     print(block)
     if args.write:
-        write_section(args.write, block)
+        write_section(args.write, block, SECTION, "bench_train.py")
 
 
 DEFAULT_SWEEP = [
