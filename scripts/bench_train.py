@@ -394,7 +394,8 @@ def _no_gae(td):  # GAE already ran on the full batch
 def fast_update() -> Iterator[None]:
     """Proposed fixes in ``quadrl/training/loop.py``: (1) in ``_update``, keep only the keys
     that the loss reads before the batch goes into the replay buffer (every minibatch
-    otherwise gathers all ~30 keys of the collected batch); (2) build ``GAE`` with
+    otherwise gathers all ~30 keys of the collected batch; the library does this itself
+    since d264d00, where this part is a no-op); (2) build ``GAE`` with
     ``deactivate_vmap=True`` (one critic call on obs and one on next obs instead of vmap)."""
     original, gae = loop._update, loop.GAE
 
