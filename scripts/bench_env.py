@@ -33,7 +33,7 @@ import tensordict
 import torch
 import torchrl
 from _benchdoc import write_section  # scripts/ is on sys.path when run as a script
-from tensordict import TensorDict, TensorDictBase
+from tensordict import TensorDictBase
 from torchrl.collectors import Collector
 from torchrl.envs import TransformedEnv
 from torchrl.envs.utils import step_mdp
@@ -154,65 +154,15 @@ def bench_time_first_loop(n: int, steps: int, repeats: int):
 # 2-3 us, but a reduction over the last dim of width 3 or 4 (any, sum, norm, all) about
 # 20 us, torch.isfinite(x).all() 40 us, torch.cat along the last dim 15-50 us, fancy
 # indexing 40 us. The patches below avoid those where the library uses them per step.
-def fast_env_step(self: QuadrotorAttitudeEnv, tensordict: TensorDictBase) -> TensorDictBase:
-    """QuadrotorAttitudeEnv._step with the same dynamics and cheaper bookkeeping."""
-    return _fast_physics(self, tensordict, tensordict.get("action"))
-
-
 def fast_env_step_with_sas(self: QuadrotorAttitudeEnv, tensordict: TensorDictBase):
-    """As fast_env_step, with the param_iii SAS law applied inside the env (no transform)."""
+    """The env's step with the param_iii SAS law applied inside the env (no transform)."""
     k = self.__dict__.get("_bench_gain")
     if k is None:
         k = self.__dict__["_bench_gain"] = sas_matrix(get_preset("param_iii"))
     error = tensordict.get(keys.ATTITUDE) - tensordict.get(keys.DESIRED_ATTITUDE)
     applied = torch.cat((error, tensordict.get(keys.RATES)), -1) @ k
     applied.add_(self.total_lift.reshape(-1, 1), alpha=0.25).add_(tensordict.get("action"))
-    return _fast_physics(self, tensordict, applied)  # the env clips to [0, 1]
-
-
-def _fast_physics(self: QuadrotorAttitudeEnv, tensordict: TensorDictBase, action: torch.Tensor):
-    # one full reduction instead of isfinite(action).all(): NaN and inf survive a sum
-    if self.validate_actions and (
-        action.shape != (self.num_envs, 4) or not torch.isfinite(action.sum())
-    ):
-        self._check_action(action)  # the slow path names the offending envs
-    throttle = action.clamp(0.0, 1.0)
-    p = self.params
-    attitude, rates = integrate(
-        tensordict.get(keys.ATTITUDE), tensordict.get(keys.RATES), throttle, self.coefficients,
-        p.dt, p.rate_limit, p.integrator, p.substeps,
-    )  # fmt: skip
-    desired = tensordict.get(keys.DESIRED_ATTITUDE)
-    error = attitude - desired
-    reward = rates.square().sum(-1, keepdim=True).mul_(-self.beta)
-    reward.sub_(error.norm(dim=-1, keepdim=True), alpha=self.alpha)  # Eq. 18
-    step_count = tensordict.get(keys.STEP_COUNT) + 1
-    terminated = attitude.abs().amax(-1, keepdim=True) > p.angle_limit
-    truncated = step_count >= self.max_steps
-    if terminated.any():  # CPU: one reduction beats four ops; on CUDA keep it unconditional
-        reward = reward - terminated * self._penalty(step_count)
-    scale = self.__dict__.get("_bench_obs_scale")
-    if scale is None:
-        scale = torch.tensor([1 / p.angle_limit] * 3 + [1 / p.rate_limit] * 3)
-        self.__dict__["_bench_obs_scale"] = scale
-    obs = torch.cat((error, rates), -1).mul_(scale)
-    return TensorDict._new_unsafe(
-        {
-            keys.OBSERVATION: obs,
-            keys.ATTITUDE: attitude,
-            keys.RATES: rates,
-            keys.DESIRED_ATTITUDE: desired,
-            keys.ARM_LENGTH: tensordict.get(keys.ARM_LENGTH),  # changes only on reset
-            keys.STEP_COUNT: step_count,
-            keys.APPLIED_ACTION: throttle,
-            "reward": reward,
-            "done": terminated | truncated,
-            "terminated": terminated,
-            "truncated": truncated,
-        },
-        batch_size=self.batch_size,
-        device=self.device,
-    )
+    return self.advance(tensordict, applied)  # the env clips to [0, 1]
 
 
 def sas_matrix(gains) -> torch.Tensor:
@@ -240,10 +190,8 @@ def fast_inv_call(self: StabilityAugmentationTransform, tensordict: TensorDictBa
 
 @contextlib.contextmanager
 def fast_path() -> Iterator[None]:
-    with (
-        mock.patch.object(QuadrotorAttitudeEnv, "_step", fast_env_step),
-        mock.patch.object(StabilityAugmentationTransform, "_inv_call", fast_inv_call),
-    ):
+    # the env-step patch of earlier runs is now the library's own step; only the SAS remains
+    with mock.patch.object(StabilityAugmentationTransform, "_inv_call", fast_inv_call):
         yield
 
 
@@ -340,7 +288,6 @@ def breakdown(n: int, steps: int) -> list[tuple[str, float]]:
         ),
         ("_check_action (validate_actions)", per_call_ms(lambda: base._check_action(thr))),
         ("env._step (physics, reward, new TensorDict)", per_call_ms(lambda: base._step(tdb))),
-        ("  patched env._step", per_call_ms(lambda: fast_env_step(base, tdb))),
         (
             "env.step (+ _step_proc_data, set 'next')",
             per_call_ms(lambda: base.step(tdb.clone(False))),
@@ -520,7 +467,7 @@ def main() -> None:
         "`env.rollout(n_steps, policy, break_when_any_done=False)` for the env columns; "
         "`quadrl.dynamics.integrate` in a Python loop for the raw column; the Collector "
         'column gathers `frames_per_batch = envs x steps` per batch; "patched" columns run '
-        "`fast_env_step`/`fast_inv_call` of this script in place of the library methods; "
+        "`fast_inv_call` of this script in place of the library's SAS `_inv_call`; "
         '"SAS inside env" applies the SAS law in the patched `_step` of the bare env (no '
         '`TransformedEnv`); "time-first stack" is that env in `rollout`\'s own loop with the '
         "result stacked (T, N) instead of (N, T); "

@@ -291,7 +291,11 @@ class QuadrotorAttitudeEnv(EnvBase):
         }
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        action = tensordict.get("action")
+        return self.advance(tensordict, tensordict.get("action"))
+
+    def advance(self, tensordict: TensorDictBase, action: torch.Tensor) -> TensorDictBase:
+        """One control step from the state in ``tensordict`` under the throttle ``action``
+        ``(N, 4)``: the output of :meth:`_step` (checked, saturated, integrated, rewarded)."""
         # one reduction (NaN and inf survive a sum); the slow path names the bad envs
         if self.validate_actions and (
             action.shape != (self.num_envs, 4) or not bool(torch.isfinite(action.sum()))
