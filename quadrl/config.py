@@ -14,6 +14,8 @@ from typing import Any
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
+from quadrl.schema import doc
+
 LOSSES = ("clip", "dwc")
 AGGREGATIONS = ("product", "mean")
 DEVICES_PREFIX = ("cpu", "cuda", "mps")
@@ -34,40 +36,162 @@ def _finite(x: Any) -> bool:
 
 @dataclass
 class ParamsConfig:
-    """Airframe, SI units (Table 2 plus the PAPER-NOTES decisions); limits in degrees."""
+    """Airframe, SI units (Table 2 plus the decisions of docs/deviations.md); limits in degrees."""
 
-    arm_length: float = 0.31
-    thrust_coeff: float = 0.000572
-    yaw_coeff: float = 0.000172
-    rotor_inertia: float = 0.0073
-    inertia_x: float = 0.008
-    inertia_y: float = 0.008
-    inertia_z: float = 0.03
-    drag_x: float = 0.001
-    drag_y: float = 0.001
-    drag_z: float = 0.001
-    omega_max: float = 100.0
-    total_lift: float = 2.0
-    dt: float = 0.02
-    rate_limit_deg: float = 258.0
-    angle_limit_deg: float = 45.0
-    integrator: str = "euler"
-    substeps: int = 1
+    arm_length: float = doc(
+        0.31, help="L, rotor-to-centre distance", unit="m", valid="> 0", source="Table 2"
+    )
+    thrust_coeff: float = doc(
+        0.000572, help="b, thrust per unit Omega^2", unit="N s^2", valid="> 0", source="Table 2"
+    )
+    yaw_coeff: float = doc(
+        0.000172,
+        help="K_psi = c * b, rotor reaction (yaw) torque per unit Omega^2",
+        unit="N m s^2",
+        valid="> 0",
+        source="Table 2, decision 3",
+    )
+    rotor_inertia: float = doc(
+        0.0073,
+        help="I_p, rotor inertia in the gyroscopic term",
+        unit="kg m^2",
+        valid=">= 0",
+        source="Table 2",
+    )
+    inertia_x: float = doc(
+        0.008, help="I_x, roll inertia", unit="kg m^2", valid="> 0", source="Table 2"
+    )
+    inertia_y: float = doc(
+        0.008, help="I_y, pitch inertia", unit="kg m^2", valid="> 0", source="Table 2"
+    )
+    inertia_z: float = doc(
+        0.03, help="I_z, yaw inertia", unit="kg m^2", valid="> 0", source="Table 2"
+    )
+    drag_x: float = doc(
+        0.001, help="d_phi, roll rotational drag", unit="N m s", valid=">= 0", source="Table 2"
+    )
+    drag_y: float = doc(
+        0.001, help="d_theta, pitch rotational drag", unit="N m s", valid=">= 0", source="Table 2"
+    )
+    drag_z: float = doc(
+        0.001, help="d_psi, yaw rotational drag", unit="N m s", valid=">= 0", source="Table 2"
+    )
+    omega_max: float = doc(
+        100.0,
+        help="Omega_m, rotor speed at full throttle (throttle a = Omega^2 / Omega_m^2)",
+        unit="rad/s",
+        valid="> 0",
+        source="decision 1",
+    )
+    total_lift: float = doc(
+        2.0,
+        help="T of Eq. 17: summed throttle of the four rotors when level",
+        unit="throttle",
+        valid="(0, 4]",
+        source="decision 2",
+    )
+    dt: float = doc(0.02, help="control step", unit="s", valid="> 0", source="Table 1")
+    rate_limit_deg: float = doc(
+        258.0,
+        help="body rates are clamped to +-this after every (sub-)step",
+        unit="deg/s",
+        valid="> 0",
+        source="Sec. IV, decision 6",
+    )
+    angle_limit_deg: float = doc(
+        45.0,
+        help="flight envelope: an episode terminates when any angle leaves +-this",
+        unit="deg",
+        valid="(0, 90)",
+        source="Sec. IV",
+    )
+    integrator: str = doc(
+        "euler",
+        help="integration scheme of Eqs. 1-4",
+        valid="euler, rk4",
+        source="decision 5",
+    )
+    substeps: int = doc(
+        1, help="integration sub-steps per control step", valid="int >= 1", source="decision 5"
+    )
 
 
 @dataclass
 class EnvConfig:
-    num_envs: int = 1024
+    """The training task: batch, airframe, reward (Eq. 18), episodes, starts and targets."""
+
+    num_envs: int = doc(
+        1024,
+        help="parallel simulated quadrotors (training batch width)",
+        valid="int >= 1, divides collector.frames_per_batch",
+        source="decision 15",
+    )
     params: ParamsConfig = field(default_factory=ParamsConfig)
-    alpha: float = 1.0
-    beta: float = 0.01
-    termination_penalty: float | None = None
-    episode_length_s: float = 5.0
-    init_attitude_range_deg: float = 40.0
-    init_rate_range_deg: float = 0.0
-    desired_attitude_deg: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    desired_attitude_range_deg: float | None = None
-    randomize_arm_length: list[float] | None = None
+    alpha: float = doc(
+        1.0,
+        help="weight of the attitude-error norm in the reward -alpha |e| - beta |rates|^2",
+        unit="1/rad",
+        valid=">= 0",
+        source="Table 1, Eq. 18, decision 24",
+    )
+    beta: float = doc(
+        0.01,
+        help="weight of the squared rate norm in the reward",
+        unit="s^2/rad^2",
+        valid=">= 0",
+        source="Table 1, Eq. 18, decision 24",
+    )
+    termination_penalty: float | None = doc(
+        None,
+        help="penalty added when an episode leaves the envelope; null = automatic (worst "
+        "in-envelope step reward x (steps left + 1)), 0 = none",
+        unit="reward",
+        valid="null or >= 0",
+        source="decision 8",
+    )
+    episode_length_s: float = doc(
+        5.0,
+        help="training episodes are truncated after this",
+        unit="s",
+        valid="> 0",
+        source="decision 19",
+    )
+    init_attitude_range_deg: float = doc(
+        40.0,
+        help="training starts: each angle uniform in +-this",
+        unit="deg",
+        valid="[0, params.angle_limit_deg]",
+        source="decision 18",
+    )
+    init_rate_range_deg: float = doc(
+        0.0,
+        help="training starts: each body rate uniform in +-this (capped at the rate limit)",
+        unit="deg/s",
+        valid=">= 0",
+        source="decision 18",
+    )
+    desired_attitude_deg: list[float] = doc(
+        factory=lambda: [0.0, 0.0, 0.0],
+        help="training target [roll, pitch, yaw]",
+        unit="deg",
+        valid="3 angles inside the envelope",
+        source="decision 20",
+    )
+    desired_attitude_range_deg: float | None = doc(
+        None,
+        help="if set, a new target uniform in +-this at every reset (replaces "
+        "desired_attitude_deg)",
+        unit="deg",
+        valid="null or [0, params.angle_limit_deg]",
+        source="quadrl",
+    )
+    randomize_arm_length: list[float] | None = doc(
+        None,
+        help="if set, [low, high]: each env draws its arm length uniformly at every reset",
+        unit="m",
+        valid="null or [low, high], 0 < low <= high",
+        source="quadrl",
+    )
 
     def __post_init__(self) -> None:
         _require(
@@ -119,10 +243,34 @@ class EnvConfig:
 class SasConfig:
     """PD stability augmentation (Table 3); ``name: none`` disables it."""
 
-    name: str = "none"
-    k_p: list[float] | None = None
-    k_d: list[float] | None = None
-    residual_limit: float = 0.5
+    name: str = doc(
+        "none",
+        help="preset name (param_i, param_ii, param_iii: Table 3); none disables the SAS",
+        valid="none, or any label with k_p and k_d set",
+        source="Table 3",
+    )
+    k_p: list[float] | None = doc(
+        None,
+        help="proportional gains (roll, pitch, yaw) of tau = k_p e + k_d rate (Eq. 16)",
+        unit="throttle/rad",
+        valid="3 finite numbers (negative = stabilising)",
+        source="Table 3, decision 7",
+    )
+    k_d: list[float] | None = doc(
+        None,
+        help="rate gains (roll, pitch, yaw) of Eq. 16",
+        unit="throttle s/rad",
+        valid="3 finite numbers (negative = stabilising)",
+        source="Table 3, decision 7",
+    )
+    residual_limit: float = doc(
+        0.5,
+        help="the agent's residual a' (Eq. 14) lies in +-this per rotor; the applied "
+        "throttle is clip(k(s) + a', 0, 1)",
+        unit="throttle",
+        valid="> 0",
+        source="decision 17",
+    )
 
     def __post_init__(self) -> None:
         if self.name == "none":
@@ -151,17 +299,53 @@ class SasConfig:
 class DwcConfig:
     """Dimension-wise clipping (DISC) options; used when ``algo.loss == "dwc"``."""
 
-    aggregation: str = "product"
-    self_normalize: bool = True
-    is_loss: bool = True
-    alpha_is_init: float = 1.0
-    is_target: float = 0.001
-    is_factor: float = 2.0
-    alpha_is_min: float = 2.0**-10
-    alpha_is_max: float = 64.0
-    reuse: bool = False
-    reuse_capacity: int = 64
-    reuse_max_deviation: float = 0.1
+    aggregation: str = doc(
+        "product",
+        help="how the clipped per-dimension ratios combine: product (DISC) or mean (ablation)",
+        valid="product, mean",
+        source="DISC, decision 10",
+    )
+    self_normalize: bool = doc(
+        True,
+        help="divide the surrogate by stop-gradient(mean ratio) over the minibatch",
+        source="DISC",
+    )
+    is_loss: bool = doc(
+        True, help="add the IS loss alpha_IS * J_IS (Eq. 11)", source="Eq. 11, DISC"
+    )
+    alpha_is_init: float = doc(
+        1.0,
+        help="initial alpha_IS, the weight of J_IS",
+        valid="[alpha_is_min, alpha_is_max]",
+        source="DISC",
+    )
+    is_target: float = doc(0.001, help="J_target of Eq. 12", valid="> 0", source="Eq. 12, DISC")
+    is_factor: float = doc(
+        2.0,
+        help="k of Eq. 12: alpha_IS doubles above k J_target and halves below J_target / k",
+        valid="> 1",
+        source="Eq. 12, decision 11",
+    )
+    alpha_is_min: float = doc(
+        2.0**-10, help="lower clamp of alpha_IS", valid="> 0, <= alpha_is_init", source="DISC"
+    )
+    alpha_is_max: float = doc(
+        64.0, help="upper clamp of alpha_IS", valid=">= alpha_is_init", source="DISC"
+    )
+    reuse: bool = doc(
+        False,
+        help="reuse recent batches (Algorithm 1 line 9) with truncated-IS GAE",
+        source="DISC, decision 12",
+    )
+    reuse_capacity: int = doc(
+        64, help="batches kept for reuse", unit="batches", valid="int >= 1", source="DISC"
+    )
+    reuse_max_deviation: float = doc(
+        0.1,
+        help="an old batch is used while mean |rho_d - 1| <= this",
+        valid="> 0",
+        source="DISC",
+    )
 
     def __post_init__(self) -> None:
         _require(
@@ -199,17 +383,50 @@ class DwcConfig:
 
 @dataclass
 class AlgoConfig:
-    name: str = "ppo_dwc_pd"
-    loss: str = "dwc"
-    clip_epsilon: float = 0.2
-    entropy_coeff: float = 0.01
-    critic_coeff: float = 0.5
-    gamma: float = 0.99
-    lmbda: float = 0.95
-    num_epochs: int = 4
-    num_minibatches: int = 4
-    normalize_advantage: bool = True
-    clip_value: float | None = None
+    """The PPO update (Sec. II.B-C, Table 1)."""
+
+    name: str = doc(
+        "ppo_dwc_pd",
+        help="preset name (a label: what trains is set by loss and sas)",
+        source="quadrl",
+    )
+    loss: str = doc(
+        "dwc",
+        help="clip: PPO's joint-ratio clip (TorchRL ClipPPOLoss); dwc: dimension-wise clip",
+        valid="clip, dwc",
+        source="Eqs. 10-13",
+    )
+    clip_epsilon: float = doc(
+        0.2, help="clip range eps of the ratio (Eqs. 6, 13)", valid="(0, 1)", source="decision 31"
+    )
+    entropy_coeff: float = doc(
+        0.01, help="weight of the entropy bonus (0 = none)", valid=">= 0", source="decision 9"
+    )
+    critic_coeff: float = doc(
+        0.5, help="weight of the value loss (L2)", valid=">= 0", source="decision 9"
+    )
+    gamma: float = doc(0.99, help="discount factor", valid="[0, 1]", source="Table 1")
+    lmbda: float = doc(0.95, help="GAE lambda", valid="[0, 1]", source="decision 16")
+    num_epochs: int = doc(
+        4, help="passes over each collected batch", valid="int >= 1", source="decision 15"
+    )
+    num_minibatches: int = doc(
+        4,
+        help="minibatches per epoch",
+        valid="int >= 1, divides collector.frames_per_batch",
+        source="decision 15",
+    )
+    normalize_advantage: bool = doc(
+        True,
+        help="standardise the advantages of each minibatch (mean 0, std 1)",
+        source="decision 22",
+    )
+    clip_value: float | None = doc(
+        None,
+        help="clip the value prediction to +-this around its old value; null = no clip",
+        valid="null or > 0",
+        source="quadrl",
+    )
     dwc: DwcConfig = field(default_factory=DwcConfig)
 
     def __post_init__(self) -> None:
@@ -233,11 +450,30 @@ class AlgoConfig:
 
 @dataclass
 class ModelConfig:
-    hidden: int = 64
-    depth: int = 2
-    per_rotor: bool = False
-    init: str = "orthogonal"
-    init_std: float = 0.5
+    """Actor and critic (Sec. II.C); the policy distribution: docs/deviations.md."""
+
+    hidden: int = doc(
+        64, help="units per hidden layer (tanh)", valid="int >= 1", source="Sec. II.C"
+    )
+    depth: int = doc(2, help="hidden layers", valid="int >= 1", source="Sec. II.C")
+    per_rotor: bool = doc(
+        False,
+        help="one policy sub-network per rotor (Fig. 4) instead of one shared network",
+        source="decision 14",
+    )
+    init: str = doc(
+        "orthogonal",
+        help="weight initialisation: orthogonal (small last layer) or normal (N(0, 1))",
+        valid="orthogonal, normal",
+        source="decision 13",
+    )
+    init_std: float = doc(
+        0.5,
+        help="initial policy std (state-independent, learnt)",
+        unit="action half-width",
+        valid="> 0",
+        source="decision 21",
+    )
 
     def __post_init__(self) -> None:
         _require(
@@ -259,10 +495,23 @@ class ModelConfig:
 
 @dataclass
 class OptimConfig:
-    lr: float = 3e-4
-    max_grad_norm: float = 0.5
-    anneal_lr: bool = True
-    eps: float = 1e-5
+    """Adam on the actor and critic together."""
+
+    lr: float = doc(
+        3e-4, help="Adam learning rate (at the start)", valid="> 0", source="decision 15"
+    )
+    max_grad_norm: float = doc(
+        0.5,
+        help="clip the global gradient norm of each minibatch step to this",
+        valid="> 0",
+        source="decision 22",
+    )
+    anneal_lr: bool = doc(
+        True,
+        help="decay the learning rate linearly to 0 over collector.total_frames",
+        source="decision 15",
+    )
+    eps: float = doc(1e-5, help="Adam epsilon", valid="> 0", source="decision 22")
 
     def __post_init__(self) -> None:
         _require(_finite(self.lr) and self.lr > 0, "optim.lr", self.lr, "a finite number > 0")
@@ -277,8 +526,22 @@ class OptimConfig:
 
 @dataclass
 class CollectorConfig:
-    total_frames: int = 3_276_800
-    frames_per_batch: int = 32_768
+    """How much is collected: frames are env steps summed over the batch."""
+
+    total_frames: int = doc(
+        3_276_800,
+        help="training budget, rounded up to whole iterations",
+        unit="frames",
+        valid="int >= 1",
+        source="decision 15",
+    )
+    frames_per_batch: int = doc(
+        32_768,
+        help="frames collected per iteration (num_envs x steps per env)",
+        unit="frames",
+        valid="int >= 1, a multiple of env.num_envs",
+        source="decision 15",
+    )
 
     def __post_init__(self) -> None:
         for k in ("total_frames", "frames_per_batch"):
@@ -291,10 +554,20 @@ class LoggerConfig:
     """``backend``: ``csv`` (always written), ``wandb`` (offline by default, plus CSV) or
     ``none`` (CSV still written)."""
 
-    backend: str = "csv"
-    project: str = "quadrl"
-    mode: str = "offline"
-    log_every: int = 1
+    backend: str = doc(
+        "csv",
+        help="csv, wandb (plus CSV) or none (CSV still written)",
+        valid="csv, wandb, none",
+    )
+    project: str = doc("quadrl", help="wandb project name")
+    mode: str = doc(
+        "offline",
+        help="wandb mode; offline never touches the network (wandb sync later)",
+        valid="offline, online, disabled",
+    )
+    log_every: int = doc(
+        1, help="log the scalars every this many iterations (and the last)", valid="int >= 1"
+    )
 
     def __post_init__(self) -> None:
         _require(
@@ -313,7 +586,11 @@ class LoggerConfig:
 
 @dataclass
 class CheckpointConfig:
-    every_iters: int = 8
+    """Checkpoints (written atomically; always at the end)."""
+
+    every_iters: int = doc(
+        8, help="write checkpoint.pt every this many iterations", valid="int >= 1"
+    )
 
     def __post_init__(self) -> None:
         _require(self.every_iters >= 1, "checkpoint.every_iters", self.every_iters, ">= 1")
@@ -321,17 +598,30 @@ class CheckpointConfig:
 
 @dataclass
 class EvalConfig:
-    enabled: bool = True
-    plot: bool = True
+    """The end-of-training evaluation."""
+
+    enabled: bool = doc(
+        True,
+        help="evaluate the trained policy next to PD-III on tracking and worst_case",
+    )
+    plot: bool = doc(True, help="draw attitude_response.png of that evaluation")
 
 
 @dataclass
 class TrainConfig:
-    seed: int = 0
-    device: str = "cpu"
-    torch_threads: int | None = 1
-    resume: str | None = None
-    progress: bool = True
+    """Config of ``scripts/train.py`` (``conf/config.yaml``)."""
+
+    seed: int = doc(0, help="seed of torch and of the env's generator", valid="int")
+    device: str = doc("cpu", help="torch device", valid="cpu, cuda, cuda:N, mps")
+    torch_threads: int | None = doc(
+        1, help="torch intra-op threads; null = torch's default", valid="null or int >= 1"
+    )
+    resume: str | None = doc(
+        None,
+        help="a checkpoint.pt (or its run dir) to continue, with that run's config",
+        valid="null or an existing path",
+    )
+    progress: bool = doc(True, help="show a progress bar")
     env: EnvConfig = field(default_factory=EnvConfig)
     sas: SasConfig = field(default_factory=SasConfig)
     algo: AlgoConfig = field(default_factory=AlgoConfig)

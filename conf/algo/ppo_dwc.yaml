@@ -1,5 +1,5 @@
 # @package _global_
-# PPO with dimension-wise clipping (DISC, ref. [37]; PAPER-NOTES section 5).
+# PPO with dimension-wise clipping (DISC, ref. [37]; docs/deviations.md rows 10-12).
 algo:
   name: ppo_dwc
   loss: dwc

@@ -1,4 +1,4 @@
-# Airframe (Table 2 + PAPER-NOTES decisions) and training task.
+# Airframe (Table 2 + the decisions of docs/deviations.md) and training task.
 num_envs: 1024
 params:
   arm_length: 0.31        # L (m)

@@ -18,6 +18,7 @@ from omegaconf import DictConfig, OmegaConf
 from quadrl.config import ConfigError, EnvConfig, SasConfig, register_configs
 from quadrl.evaluation.results import MetricOptions
 from quadrl.evaluation.scenarios import ScenarioConfig, ScenarioError, expand
+from quadrl.schema import doc
 
 CONTROLLERS = ("policy", "pd", "pid")
 DTYPES = {"float64": torch.float64, "float32": torch.float32}
@@ -25,33 +26,83 @@ DTYPES = {"float64": torch.float64, "float32": torch.float32}
 
 @dataclass
 class ControllerConfig:
-    """What is evaluated.
+    """What is evaluated: a trained policy or a baseline controller."""
 
-    Attributes:
-        name: ``policy`` (the ``checkpoint``), ``pd`` (the PD law of the ``sas`` preset
-            alone) or ``pid`` (``quadrl.controllers.pid``).
-        k_p: PID proportional gains (roll, pitch, yaw); null = the PID default.
-        k_i: PID integral gains; null = the PID default.
-        k_d: PID rate gains; null = the PID default.
-        integral_torque_limit: PID anti-windup bound; null = the PID default.
-    """
-
-    name: str = "policy"
-    k_p: list[float] | None = None
-    k_i: list[float] | None = None
-    k_d: list[float] | None = None
-    integral_torque_limit: float | None = None
+    name: str = doc(
+        "policy",
+        help="policy (the checkpoint), pd (the PD law of the sas preset alone) or pid",
+        valid="policy, pd, pid",
+    )
+    k_p: list[float] | None = doc(
+        None,
+        help="PID proportional gains (roll, pitch, yaw); null = the tuned default "
+        "(-4, -4, -6); k_p, k_i, k_d are given together",
+        unit="throttle/rad",
+        valid="null or 3 numbers <= 0",
+        source="decision 29",
+    )
+    k_i: list[float] | None = doc(
+        None,
+        help="PID integral gains; null = the tuned default (-16, -16, -8)",
+        unit="throttle/(rad s)",
+        valid="null or 3 numbers <= 0",
+        source="decision 29",
+    )
+    k_d: list[float] | None = doc(
+        None,
+        help="PID rate gains; null = the tuned default (-0.2, -0.2, -0.7)",
+        unit="throttle s/rad",
+        valid="null or 3 numbers <= 0",
+        source="decision 29",
+    )
+    integral_torque_limit: float | None = doc(
+        None,
+        help="PID anti-windup bound on |k_i * integral| per axis; null = the default 0.25",
+        unit="throttle",
+        valid="null or > 0",
+        source="decision 29",
+    )
 
 
 @dataclass
 class MetricsConfig:
-    """See :class:`~quadrl.evaluation.results.MetricOptions`."""
+    """Metric settings, passed to :class:`~quadrl.evaluation.results.MetricOptions`."""
 
-    band_deg: float = 1.0
-    settling_hold_s: float = 1.0
-    steady_state_window_s: float = 2.0
-    rise_low: float = 0.1
-    rise_high: float = 0.9
+    band_deg: float = doc(
+        1.0,
+        help="settling band half-width; also the least initial error for overshoot and rise",
+        unit="deg",
+        valid="> 0",
+        source="decision 26",
+    )
+    settling_hold_s: float = doc(
+        1.0,
+        help="a run counts as settled only if it then stays in the band this long before the end",
+        unit="s",
+        valid=">= 0",
+        source="decision 26",
+    )
+    steady_state_window_s: float = doc(
+        2.0,
+        help="the steady-state MAE is the mean |error| over this final stretch of the run",
+        unit="s",
+        valid="> 0, <= scenario.duration_s",
+        source="decision 26",
+    )
+    rise_low: float = doc(
+        0.1,
+        help="rise time starts when the normalised response reaches this",
+        unit="fraction",
+        valid="0 <= rise_low < rise_high",
+        source="decision 26",
+    )
+    rise_high: float = doc(
+        0.9,
+        help="rise time ends when the normalised response reaches this",
+        unit="fraction",
+        valid="rise_low < rise_high <= 1",
+        source="decision 26",
+    )
 
     def options(self) -> MetricOptions:
         return MetricOptions(
@@ -65,29 +116,31 @@ class MetricsConfig:
 
 @dataclass
 class EvalAppConfig:
-    """Config of ``scripts/eval.py``.
+    """Config of ``scripts/eval.py`` (``conf/eval.yaml``).
 
-    Attributes:
-        checkpoint: a ``checkpoint.pt`` or a training run dir (``controller=policy`` only).
-        device: torch device of the rollout.
-        dtype: ``float64`` (default: a run's numbers do not depend on its batch) or
-            ``float32`` (the training numerics).
-        env_from_checkpoint: with a checkpoint, simulate the airframe it was trained on
-            (its ``env`` section) instead of this config's ``env``.
-        plot: write the figures.
-        controller: what is evaluated.
-        scenario: the scenario.
-        sas: PD gains for ``controller=pd`` (ignored otherwise: a policy keeps the SAS it
-            was trained with).
-        env: airframe and env settings.
-        metrics: metric settings.
+    Sections: ``controller`` (what is evaluated), ``scenario`` (the runs), ``sas`` (PD gains
+    of ``controller=pd``; a policy keeps the SAS it was trained with), ``env`` (the airframe;
+    the scenario sets starts, target, duration and arm lengths) and
+    ``metrics``.
     """
 
-    checkpoint: str | None = None
-    device: str = "cpu"
-    dtype: str = "float64"
-    env_from_checkpoint: bool = True
-    plot: bool = True
+    checkpoint: str | None = doc(
+        None,
+        help="a checkpoint.pt or a training run dir (controller=policy only)",
+        valid="null or an existing path",
+    )
+    device: str = doc("cpu", help="torch device of the rollout", valid="cpu, cuda, cuda:N, mps")
+    dtype: str = doc(
+        "float64",
+        help="float64: a run's numbers do not depend on its batch; float32: the training numerics",
+        valid="float64, float32",
+    )
+    env_from_checkpoint: bool = doc(
+        True,
+        help="with a checkpoint, simulate the airframe it was trained on (its env section) "
+        "instead of this config's env",
+    )
+    plot: bool = doc(True, help="write the figures")
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
     sas: SasConfig = field(default_factory=SasConfig)

@@ -16,11 +16,13 @@ keeps them equal); the library uses :data:`SCENARIOS` so that it does not depend
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from quadrl.schema import doc
 
 COMBINE = ("product", "zip")
 
@@ -31,31 +33,59 @@ class ScenarioError(ValueError):
 
 @dataclass
 class ScenarioConfig:
-    """One evaluation scenario, in degrees, metres and seconds.
+    """One evaluation scenario, in degrees, metres and seconds (``combine``: see the module
+    docstring)."""
 
-    Attributes:
-        name: scenario name (used in file names and tables).
-        initial_attitude_deg: explicit starts, ``[roll, pitch, yaw]`` or a list of them;
-            ``None`` for none.
-        random_starts: number of extra starts drawn uniformly per axis in
-            ``+-random_range_deg`` (appended after the explicit ones).
-        random_range_deg: half-width of the random starts (deg), inside the envelope.
-        seed: seed of the random starts (numpy ``default_rng``) and of the env.
-        arm_length: arm length(s) L (m), a number or a list; ``None`` = the env's.
-        combine: ``"product"`` or ``"zip"`` of starts and arm lengths (module docstring).
-        duration_s: simulated time (s); the rollout has ``round(duration_s / dt)`` steps.
-        desired_attitude_deg: target ``[roll, pitch, yaw]`` (deg), the same for all runs.
-    """
-
-    name: str = "custom"
-    initial_attitude_deg: Any = None
-    random_starts: int = 0
-    random_range_deg: float = 30.0
-    seed: int = 0
-    arm_length: Any = None
-    combine: str = "product"
-    duration_s: float = 10.0
-    desired_attitude_deg: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    name: str = doc("custom", help="scenario name (used in file names and tables)")
+    initial_attitude_deg: Any = doc(
+        None,
+        help="explicit starts: [roll, pitch, yaw] or a list of them; null for none",
+        unit="deg",
+        valid="triples strictly inside the envelope",
+        source="Sec. IV",
+    )
+    random_starts: int = doc(
+        0,
+        help="extra starts drawn uniformly per axis in +-random_range_deg (after the explicit "
+        "ones)",
+        valid="int >= 0",
+        source="Sec. IV (Fig. 12)",
+    )
+    random_range_deg: float = doc(
+        30.0,
+        help="half-width of the random starts",
+        unit="deg",
+        valid="[0, angle_limit_deg)",
+        source="Sec. IV (Fig. 12), decision 30",
+    )
+    seed: int = doc(0, help="seed of the random starts (numpy default_rng) and of the env")
+    arm_length: Any = doc(
+        None,
+        help="arm length(s) L, a number or a list; null = env.params.arm_length; inertia, "
+        "mass and drag stay those of env.params",
+        unit="m",
+        valid="null, > 0 or a non-empty list of > 0",
+        source="Sec. IV (Figs. 10/11), decision 25",
+    )
+    combine: str = doc(
+        "product",
+        help="product: every start with every arm length (start-major); zip: pairwise",
+        valid="product, zip",
+    )
+    duration_s: float = doc(
+        10.0,
+        help="simulated time; the rollout has round(duration_s / dt) steps",
+        unit="s",
+        valid=">= env.params.dt",
+        source="Sec. IV",
+    )
+    desired_attitude_deg: list[float] = doc(
+        factory=lambda: [0.0, 0.0, 0.0],
+        help="target [roll, pitch, yaw], the same for all runs",
+        unit="deg",
+        valid="one triple strictly inside the envelope",
+        source="Sec. IV",
+    )
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

@@ -3,7 +3,7 @@
 The paper's Eq. (13) multiplies ``min(rho_d A, clip(rho_d) A)`` over dimensions, which scales
 as ``A^D`` and loses the sign of ``A`` for even ``D``; it is read as a typo for DISC's
 objective, which clips each per-dimension ratio on the side that the sign of the advantage
-makes binding and multiplies the clipped ratios (PAPER-NOTES section 5).
+makes binding and multiplies the clipped ratios (docs/deviations.md, row 10).
 
 Shapes: ``log_ratio_dims`` is ``(*B, D)`` with ``log rho_{t,d} = log pi_d(a_d|s) -
 log mu_d(a_d|s)`` (``mu`` the behaviour policy); ``advantage`` and per-sample weights are

@@ -1,7 +1,7 @@
 """PD law (Eq. 16), mixer (Eq. 17), Table 3 presets, and the closed loop on the attitude env.
 
-Closed-loop findings with the PAPER-NOTES decisions (Omega_m = 100 rad/s, T = 2, explicit
-Euler at dt = 0.02 s, rates clamped to 258 deg/s), from [-30, -30, -30] deg:
+Closed-loop findings with the decisions of docs/deviations.md (Omega_m = 100 rad/s, T = 2,
+explicit Euler at dt = 0.02 s, rates clamped to 258 deg/s), from [-30, -30, -30] deg:
 
 - param_iii settles to within 0.5 deg in about 0.5 s (Table 2 airframe); it still settles at
   arm length 0.6 m and keeps oscillating (about 10-13 deg) from 0.65-0.7 m on.
@@ -67,7 +67,7 @@ def test_bad_gains_raise(k_p, k_d, match):
 
 # ---------------------------------------------------------------- Eq. (16) and Eq. (17)
 def test_pd_torque_by_hand():
-    # tau = k_p * e + k_d * rate with Table 3's signed values (PAPER-NOTES section 3)
+    # tau = k_p * e + k_d * rate with Table 3's signed values (docs/deviations.md, row 7)
     e = torch.tensor([0.1, -0.2, 0.3], dtype=torch.float64)
     w = torch.tensor([1.0, 2.0, -3.0], dtype=torch.float64)
     tau = pd_torque(e, w, PRESETS["param_iii"])
@@ -220,7 +220,7 @@ def test_param_i_without_the_rate_clamp_leaves_the_envelope_at_once():
 
 
 def test_param_iii_settles_up_to_0_6_m_and_oscillates_from_0_7_m():
-    # Robustness case I (PAPER-NOTES section 1): one batch, one airframe per env.
+    # Robustness case I (docs/deviations.md, findings): one batch, one airframe per env.
     arms = [0.2, 0.31, 0.45, 0.6, 0.7, 0.8, 1.0, 1.2]
     env = QuadrotorAttitudeEnv(
         len(arms),

@@ -23,7 +23,7 @@ def test_table2_defaults_and_decisions():
     assert p.angle_limit == pytest.approx(math.radians(45.0))
     assert (p.integrator, p.substeps) == ("euler", 1)
     assert p.hover_throttle == 0.5
-    # PAPER-NOTES sanity check: 4 rotors at 0.5 throttle lift about 11.4 N
+    # docs/deviations.md row 1 sanity check: 4 rotors at 0.5 throttle lift about 11.4 N
     assert 4 * p.thrust_coeff * p.omega_max**2 * 0.5 == pytest.approx(11.44)
 
 

@@ -1,4 +1,4 @@
-"""Leaving the envelope must never pay (PAPER-NOTES section 2).
+"""Leaving the envelope must never pay (docs/deviations.md, row 8).
 
 Every reward of Eq. (18) is negative, so without a penalty an early crash ends the stream
 of negative rewards and beats staying in. From the same state, a trajectory that crashes

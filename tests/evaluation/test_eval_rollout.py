@@ -63,7 +63,7 @@ def test_tracking_numbers_pd3_and_pid():
 
 
 def test_robustness_size_pd3_oscillates_from_07m():
-    # PAPER-NOTES section 1: PD-III alone settles up to 0.6 m and oscillates from 0.7 m on
+    # docs/deviations.md (findings): PD-III alone settles up to 0.6 m and oscillates from 0.7 m on
     m = evaluate(PD3, SCENARIOS["robustness_size"]).metrics
     settled = np.isfinite(m["settling_time_s"][:, :2]).all(axis=1)
     assert settled[:6].all() and not settled[6:].any()

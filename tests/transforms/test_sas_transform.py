@@ -1,6 +1,6 @@
 """StabilityAugmentationTransform: Eqs. (14)-(17) as an action transform.
 
-``k(s)`` is computed here by hand from Eq. (16) (sign convention of PAPER-NOTES section 3)
+``k(s)`` is computed here by hand from Eq. (16) (sign convention of docs/deviations.md, row 7)
 and Eq. (17), independently of ``quadrl.controllers.laws``.
 """
 
