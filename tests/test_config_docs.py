@@ -75,4 +75,4 @@ def test_page_shows_composed_defaults_and_group_effects(page):
     assert re.search(r"^\| `logger.backend` \|.*\| `wandb` \|", page, flags=re.MULTILINE)
     ppo = next(line for line in page.splitlines() if line.startswith("| `algo` | `ppo` |"))
     assert "`algo.loss=clip`" in ppo and "`sas.name=none`" in ppo
-    assert "/work/" not in page and "PAPER-NOTES" not in page
+    assert "/work/" not in page

@@ -19,6 +19,7 @@ from quadrl.reproduce.claims import Claim, convergence_sensitivity, fmt, fmt_ci
 from quadrl.reproduce.data import StudyData
 from quadrl.reproduce.figures import Figure
 from quadrl.reproduce.spec import BASELINES, DISPLAY, LARGE_ARM_M, PAPER, VARIANTS
+from quadrl.reproduce.sweep import portable
 
 RULE_TEXT = (
     'For a claim "A is better than B" the per-seed differences d are oriented so that '
@@ -72,8 +73,15 @@ def machine_info() -> dict[str, str]:
     return info
 
 
-def claims_text_table(claims: Sequence[Claim]) -> str:
-    """The claims table as plain text (printed at the end of a study)."""
+QUICK_CAVEAT = (
+    "Quick mode: a smoke-test budget and shortened scenarios. These verdicts exercise the "
+    "pipeline and say nothing about the paper."
+)
+
+
+def claims_text_table(claims: Sequence[Claim], quick: bool = False) -> str:
+    """The claims table as plain text (printed at the end of a study); with ``quick`` the
+    smoke-test caveat above and below it."""
     rows = []
     for c in claims:
         head = next((f for f in c.findings if f.primary), None)
@@ -85,6 +93,8 @@ def claims_text_table(claims: Sequence[Claim]) -> str:
     w = [max(len(str(r[i])) for r in rows + [("#", "verdict", "claim", "")]) for i in range(3)]
     lines = [f"{'#':<{w[0]}}  {'verdict':<{w[1]}}  {'claim':<{w[2]}}  first primary finding"]
     lines += [f"{r[0]:<{w[0]}}  {r[1]:<{w[1]}}  {r[2]:<{w[2]}}  {r[3]}" for r in rows]
+    if quick:
+        lines = [f"SMOKE TEST. {QUICK_CAVEAT}", *lines, f"SMOKE TEST. {QUICK_CAVEAT}"]
     return "\n".join(lines)
 
 
@@ -205,11 +215,7 @@ def write_report(
         f"{n_runs} finished runs, {len(data.failed)} failed.",
     ]
     if spec.quick:
-        lines += [
-            "",
-            "> Quick mode: a smoke-test budget and shortened scenarios. The numbers "
-            "below exercise the pipeline and say nothing about the paper.",
-        ]
+        lines += ["", f"> {QUICK_CAVEAT}"]
     lines += ["", "## Set-up", ""]
     machine = meta.get("machine", {})
     lines += [md_table(["item", "value"], [[k, v] for k, v in machine.items()]), ""]
@@ -292,6 +298,7 @@ def write_report(
         "",
         "## Claims",
         "",
+        *([f"> {QUICK_CAVEAT}", ""] if spec.quick else []),
         md_table(
             ["#", "claim", "the paper", "our test", "verdict"],
             [[c.id, c.title, c.paper, c.test, f"**{c.verdict}**"] for c in claims],
@@ -395,10 +402,11 @@ def write_report(
         "How each claim is tested: docs/reproduction.md.",
         "",
     ]
-    out.write_text("\n".join(lines))
+    out.write_text(portable("\n".join(lines), spec.study_dir))
     write_json(
         spec.study_dir / "claims.json",
         {
+            "caveat": QUICK_CAVEAT if spec.quick else None,
             "threshold": {"T": T, "R_lo": r_lo, "R_hi": r_hi, "rule": asdict(rule)},
             "claims": [
                 {

@@ -8,6 +8,7 @@ budget is sized for the full study (6 variants x 5 seeds) to finish in 30 min on
 
 from __future__ import annotations
 
+import datetime as dt
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -229,20 +230,37 @@ class StudySpec:
         return self.study_dir / "figures"
 
 
+QUICK_OUT = Path("outputs") / "reproduce"
+"""Default parent dir of ``--quick`` studies: under ``outputs/``, which git ignores, so a
+smoke test never writes into the tracked checkout."""
+
+
+def quick_name(out: Path, now: dt.datetime | None = None) -> str:
+    """A fresh study name ``quick-YYYY-mm-dd_HH-MM-SS`` (``-2``, ``-3``... if taken), so
+    that ``--quick`` reruns without colliding with the runs of an earlier one."""
+    base = f"quick-{(now or dt.datetime.now()).strftime('%Y-%m-%d_%H-%M-%S')}"
+    name, k = base, 1
+    while (out / name).exists():
+        k += 1
+        name = f"{base}-{k}"
+    return name
+
+
 def make_spec(
     name: str | None = None,
-    out: str | Path = "reports",
+    out: str | Path | None = None,
     seeds: int | None = None,
     frames: int | None = None,
     jobs: int = 2,
     quick: bool = False,
 ) -> StudySpec:
     """The default (paper) study, or with ``quick`` the smoke-test one; ``None`` = the
-    preset's value."""
+    preset's value (``reports/paper``; quick: ``outputs/reproduce/quick-<time>``)."""
     if quick:
+        out = Path(out) if out is not None else QUICK_OUT
         return StudySpec(
-            name=name or "quick",
-            out=Path(out),
+            name=name or quick_name(out),
+            out=out,
             seeds=seeds if seeds is not None else 2,
             frames=frames if frames is not None else QUICK_FRAMES,
             jobs=jobs,
@@ -253,7 +271,7 @@ def make_spec(
         )
     return StudySpec(
         name=name or "paper",
-        out=Path(out),
+        out=Path(out) if out is not None else Path("reports"),
         seeds=seeds if seeds is not None else 5,
         frames=frames if frames is not None else FULL_FRAMES,
         jobs=jobs,

@@ -44,7 +44,7 @@ def run_study(spec: StudySpec, skip_train: bool = False, command: str = "") -> i
         StudyError: a new study would write into existing runs, or there is nothing to
             evaluate.
     """
-    from quadrl.reproduce.sweep import discover_runs, run_sweeps, sweep_commands
+    from quadrl.reproduce.sweep import discover_runs, portable, run_sweeps, sweep_commands
 
     started = dt.datetime.now().astimezone()
     spec.study_dir.mkdir(parents=True, exist_ok=True)
@@ -64,7 +64,9 @@ def run_study(spec: StudySpec, skip_train: bool = False, command: str = "") -> i
             f"skipped (earlier: {earlier:.0f} s)" if isinstance(earlier, int | float) else "skipped"
         )
         sweeps = prev.get("sweeps", [])
-        cmds = [s["command"] for s in sweeps] or [shlex.join(c) for c in sweep_commands(spec)]
+        cmds = [portable(s["command"], spec.study_dir) for s in sweeps] or [
+            portable(shlex.join(c), spec.study_dir) for c in sweep_commands(spec)
+        ]
     else:
         if discover_runs(spec.runs_dir):
             raise StudyError(
@@ -76,14 +78,14 @@ def run_study(spec: StudySpec, skip_train: bool = False, command: str = "") -> i
         phases["train"] = time.perf_counter() - t0
         sweeps = [
             {
-                "command": o.command,
+                "command": portable(o.command, spec.study_dir),
                 "returncode": o.returncode,
-                "log": str(o.log),
+                "log": portable(str(o.log), spec.study_dir),
                 "wall_time_s": o.wall_time_s,
             }
             for o in outcomes
         ]
-        cmds = [o.command for o in outcomes]
+        cmds = [s["command"] for s in sweeps]
         records = discover_runs(spec.runs_dir)
         if not any(r.ok for r in records):
             _write_meta(meta_path, spec, phases, sweeps, command, started, [])
@@ -128,7 +130,7 @@ def run_study(spec: StudySpec, skip_train: bool = False, command: str = "") -> i
     print(f"\nreport: {report}")
     for k, v in phases.items():
         print(f"  {k}: {v:.1f} s" if isinstance(v, float) else f"  {k}: {v}")
-    print("\n" + claims_text_table(claims))
+    print("\n" + claims_text_table(claims, quick=spec.quick))
     problems = bool(data.failed or eval_errors or any(f.error for f in figures))
     if not skip_train:
         problems = problems or any(s["returncode"] != 0 for s in sweeps)
@@ -152,6 +154,7 @@ def _write_meta(
     eval_tasks: list[dict[str, Any]],
 ) -> None:
     from quadrl.evaluation.io import write_json
+    from quadrl.reproduce.sweep import portable
 
     prev = json.loads(path.read_text()) if path.is_file() else {}
     if isinstance(phases.get("train"), str) and "phases" in prev:
@@ -169,7 +172,7 @@ def _write_meta(
                 "quick": spec.quick,
                 "train_overrides": list(spec.train_overrides),
             },
-            "command": command,
+            "command": portable(command, spec.study_dir),
             "started": started.isoformat(timespec="seconds"),
             "finished": dt.datetime.now().astimezone().isoformat(timespec="seconds"),
             "phases": phases,
@@ -198,8 +201,17 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         default=None,
         help="frames per run (default 3,276,800 = 100 iterations)",
     )
-    p.add_argument("--name", default=None, help="study name (default: paper, or quick)")
-    p.add_argument("--out", default="reports", help="parent dir of the study (default reports/)")
+    p.add_argument(
+        "--name",
+        default=None,
+        help="study name (default: paper; with --quick a fresh quick-<date>_<time>)",
+    )
+    p.add_argument(
+        "--out",
+        default=None,
+        help="parent dir of the study (default reports/; with --quick outputs/reproduce/, "
+        "which git ignores)",
+    )
     p.add_argument("--jobs", type=int, default=2, help="parallel jobs, 1 torch thread each")
     p.add_argument(
         "--skip-train",
@@ -211,6 +223,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    if args.quick and args.skip_train and args.name is None:
+        print(
+            "error: --quick --skip-train needs --name NAME of the quick study to re-report "
+            "(each --quick run writes a fresh quick-<date>_<time>)",
+            file=sys.stderr,
+        )
+        return 2
     logging.basicConfig(
         level=logging.INFO, format="[%(asctime)s][%(name)s][%(levelname)s] %(message)s"
     )

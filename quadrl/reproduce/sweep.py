@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import logging
 import os
+import re
 import shlex
 import subprocess
 import sys
@@ -32,6 +33,30 @@ def hydra_path(path: Path) -> str:
             "choose another --out or --name"
         )
     return text
+
+
+def portable(text: str, study_dir: Path, python: str = sys.executable) -> str:
+    """``text`` (a command line, a path) with the machine's paths taken out, for reports.
+
+    The study dir and its parent (``--out``) become repo-relative when they lie in the
+    checkout, else ``<out>/<name>`` and ``<out>``; the repo root and the Python executable
+    become ``scripts/...`` and ``python``, so a committed report names no absolute path.
+    """
+    study = Path(study_dir).resolve()
+    for path, label in ((study, f"<out>/{study.name}"), (study.parent, "<out>")):
+        try:
+            shown = path.relative_to(ROOT).as_posix()
+        except ValueError:
+            shown = label
+        text = _replace_path(text, str(path), shown)
+    text = _replace_path(text, python, "python")
+    return _replace_path(_replace_path(text, str(ROOT) + "/", ""), str(ROOT), ".")
+
+
+def _replace_path(text: str, path: str, shown: str) -> str:
+    # whole path components only: /tmp/x must not rewrite /tmp/xy
+    end = "" if path.endswith("/") else r"(?=$|[/\s'\",;:)\]])"
+    return re.sub(re.escape(path) + end, lambda _: shown, text)
 
 
 def split_jobs(jobs: int) -> tuple[int, int]:

@@ -135,3 +135,31 @@ def test_report_has_every_section_figure_and_claim(study, synthetic_study):
     assert [c["verdict"] for c in saved["claims"]] == [c.verdict for c in claims]
     table = claims_text_table(claims)
     assert len(table.splitlines()) == 1 + len(claims) and "does not hold" in table
+
+
+def test_report_names_no_machine_path_and_carries_the_quick_caveat(study, synthetic_study):
+    import sys
+
+    from quadrl.reproduce.report import QUICK_CAVEAT
+    from quadrl.reproduce.sweep import ROOT
+
+    data, claims = study
+    out = synthetic_study.study_dir.resolve()
+    meta = {
+        "command": f"python scripts/reproduce.py --quick --out {out.parent}",
+        "sweep_commands": [f"{sys.executable} {ROOT}/scripts/train.py hydra.sweep.dir={out}/a"],
+        "phases": {},
+        "machine": {},
+        "eval_errors": [{"label": "pid", "seed": 0, "error": f"no file {out}/eval/x.json"}],
+    }
+    text = write_report(data, claims, [], meta).read_text()
+    assert str(out.parent) not in text and str(ROOT) not in text and sys.executable not in text
+    assert "python scripts/train.py hydra.sweep.dir=<out>/synthetic/a" in text
+    assert "--out <out>" in text and "no file <out>/synthetic/eval/x.json" in text
+    # the smoke-test caveat sits next to the verdicts, in the report and on the console
+    claims_part = text.split("## Claims", 1)[1].lstrip()
+    assert claims_part.startswith(f"> {QUICK_CAVEAT}")
+    table = claims_text_table(claims, quick=True).splitlines()
+    assert QUICK_CAVEAT in table[0] and QUICK_CAVEAT in table[-1]
+    saved = json.loads((synthetic_study.study_dir / "claims.json").read_text())
+    assert saved["caveat"] == QUICK_CAVEAT

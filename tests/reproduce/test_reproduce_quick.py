@@ -1,12 +1,18 @@
-"""``scripts/reproduce.py --quick`` end to end (1-2 min on 2 cores), its refusals and (marked
-slow) its re-report with ``--skip-train``, in subprocesses as a user runs it."""
+"""``scripts/reproduce.py --quick`` end to end (6-7 min at load 17 on 2 cores), its
+refusals and (marked slow) its re-report with ``--skip-train`` and a rerun, in
+subprocesses as a user runs it.
+
+The quick study goes where a user's would (``outputs/reproduce/``, git-ignored) and is
+removed afterwards."""
 
 from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -26,18 +32,40 @@ def _run(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
     )
 
 
-@pytest.fixture(scope="module")
-def quick_study(tmp_path_factory) -> tuple[Path, subprocess.CompletedProcess]:
-    out = tmp_path_factory.mktemp("reports")
-    res = _run("--quick", "--out", str(out), "--name", "q")
+def _git_status() -> str:
+    return subprocess.run(
+        ["git", "status", "--porcelain", "--untracked-files=all"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+
+
+def _quick_in_default_dir() -> tuple[Path, subprocess.CompletedProcess]:
+    """``--quick`` exactly as the README gives it; returns the study dir it reported."""
+    before = _git_status()
+    res = _run("--quick")
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
-    return out, res
+    report = next(line for line in res.stdout.splitlines() if line.startswith("report: "))
+    study = (ROOT / report.removeprefix("report: ")).parent
+    # under the git-ignored outputs/, and nothing else in the checkout changed
+    assert study.parent == ROOT / "outputs" / "reproduce", study
+    assert _git_status() == before
+    return study, res
+
+
+@pytest.fixture(scope="module")
+def quick_study() -> Iterator[tuple[Path, subprocess.CompletedProcess]]:
+    study, res = _quick_in_default_dir()
+    yield study, res
+    shutil.rmtree(study)
 
 
 def test_quick_study_end_to_end(quick_study):
-    out, res = quick_study
-    study = out / "q"
+    study, res = quick_study
     text = (study / "REPORT.md").read_text()
+    assert str(ROOT) not in text and "/tmp/" not in text  # repo-relative paths only
     # every figure the report links exists and is a real image
     links = [
         line.split("](figures/")[1].rstrip(")")
@@ -79,18 +107,34 @@ def test_quick_study_end_to_end(quick_study):
     assert len(list((study / "eval").glob("*/*/tracking/summary.json"))) >= 12
     assert "12 finished runs, 0 failed" in text and "## Wall time per phase" in text
 
-    # a second plain run would mix runs into the study: refused
-    again = _run("--quick", "--out", str(out), "--name", "q", timeout=60)
+    # the smoke-test caveat is printed next to the verdicts
+    lines = res.stdout.splitlines()
+    head = next(i for i, line in enumerate(lines) if "first primary finding" in line)
+    assert "say nothing about the paper" in lines[head - 1]
+    assert "say nothing about the paper" in lines[head + 9]
+
+    # a second run into the same named study would mix runs into it: refused
+    again = _run("--quick", "--out", str(study.parent), "--name", study.name, timeout=60)
     assert again.returncode == 2 and "--skip-train" in again.stderr
 
 
 @pytest.mark.slow
+def test_quick_twice_in_a_row_leaves_the_checkout_clean():
+    first, _ = _quick_in_default_dir()
+    try:
+        second, _ = _quick_in_default_dir()
+        shutil.rmtree(second)
+        assert second != first
+    finally:
+        shutil.rmtree(first)
+
+
+@pytest.mark.slow
 def test_skip_train_rereports_the_same_runs(quick_study):
-    out, _ = quick_study
-    study = out / "q"
+    study, _ = quick_study
     meta = json.loads((study / "study.json").read_text())
     claims = json.loads((study / "claims.json").read_text())["claims"]
-    redo = _run("--quick", "--out", str(out), "--name", "q", "--skip-train")
+    redo = _run("--quick", "--out", str(study.parent), "--name", study.name, "--skip-train")
     assert redo.returncode == 0, redo.stderr[-3000:]
     meta2 = json.loads((study / "study.json").read_text())
     assert meta2["phases"]["train"] == meta["phases"]["train"]
@@ -105,7 +149,8 @@ def test_bad_arguments_exit_2_without_traceback(tmp_path):
         (["--name", "a/b"], "--name"),
         (["--quick", "--frames", "10"], "--frames"),
         (["--quick", "--out", str(tmp_path / "a,b")], "Hydra"),
-        (["--quick", "--out", str(tmp_path), "--skip-train"], "no finished runs"),
+        (["--quick", "--out", str(tmp_path), "--skip-train"], "--name"),
+        (["--quick", "--out", str(tmp_path), "--name", "x", "--skip-train"], "no finished runs"),
     ]:
         res = _run(*args, timeout=60)
         assert res.returncode == 2, args

@@ -84,3 +84,25 @@ def test_discover_runs_sets_aside_failed_and_incomplete_runs(synthetic_study, tm
     (run / "config.yaml").write_text((records[0].path / "config.yaml").read_text())
     (only,) = discover_runs(tmp_path)
     assert not only.ok and only.reason.startswith("incomplete")
+
+
+def test_quick_studies_default_to_a_fresh_git_ignored_dir(tmp_path):
+    import datetime as dt
+    import subprocess
+
+    from quadrl.reproduce.spec import QUICK_OUT, quick_name
+
+    spec = make_spec(quick=True)
+    assert spec.out == QUICK_OUT and spec.name.startswith("quick-")
+    root = Path(__file__).resolve().parents[2]
+    ignored = subprocess.run(["git", "check-ignore", "-q", str(spec.study_dir)], cwd=root)
+    assert ignored.returncode == 0, f"{spec.study_dir} is not ignored by git"
+    # a second run in the same second gets its own dir
+    now = dt.datetime(2026, 1, 2, 3, 4, 5)
+    first = quick_name(tmp_path, now)
+    assert first == "quick-2026-01-02_03-04-05"
+    (tmp_path / first).mkdir()
+    assert quick_name(tmp_path, now) == first + "-2"
+    hydra_path(tmp_path / quick_name(tmp_path, now))  # a valid Hydra override value
+    assert make_spec(out=tmp_path, quick=True, name="q").name == "q"
+    assert make_spec().study_dir == Path("reports") / "paper"
