@@ -58,7 +58,8 @@ def format_table(items: Sequence[EvalResult | Mapping[str, Any]], per_run: bool 
 
     Returns:
         The table; ``never`` = did not settle (or left the envelope), ``n/a`` = undefined,
-        ``*`` = mean over the runs where the value is finite.
+        ``*`` = mean over the runs where the value is finite, ``left`` = how many runs left
+        the flight envelope (the legend under the table says so).
     """
     summaries = [_summary(i) for i in items]
     left_head = f"{'scenario':<16} {'controller':<24} {'runs':>4} {'left':>4}"
@@ -94,7 +95,8 @@ def format_table(items: Sequence[EvalResult | Mapping[str, Any]], per_run: bool 
     band = summaries[0].get("metric_options", {}).get("band_deg", 1.0) if summaries else 1.0
     lines.append(
         f"never: did not settle within {band:g} deg (or left the envelope); n/a: undefined; "
-        "*: mean over the runs where finite" + ("" if per_run else "; left: runs that left it")
+        "*: mean over the runs where finite"
+        + ("" if per_run else "; left: runs that left the flight envelope (terminated)")
     )
     return "\n".join(lines)
 

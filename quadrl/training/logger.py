@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import logging
 import os
 import uuid
 from pathlib import Path
@@ -13,6 +14,19 @@ from torchrl.record.loggers import CSVLogger, Logger, WandbLogger
 from quadrl.config import LoggerConfig
 
 CSV_EXP_NAME = "train"
+
+
+def route_torchrl_logging() -> None:
+    """Send TorchRL's log records through the standard logging tree (the run's handlers,
+    Hydra's ``train.log``) instead of its own coloured stdout handler, which prints into
+    the progress bar; its INFO chatter ("Initialized LazyTensorStorage ...") is dropped
+    unless ``RL_LOGGING_LEVEL`` asks for it."""
+    lg = logging.getLogger("torchrl")
+    for handler in list(lg.handlers):
+        lg.removeHandler(handler)
+    lg.propagate = True
+    if "RL_LOGGING_LEVEL" not in os.environ:
+        lg.setLevel(logging.WARNING)
 
 
 def csv_dir(run_dir: str | Path) -> Path:

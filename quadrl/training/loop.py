@@ -30,7 +30,7 @@ from quadrl.models import build_actor, build_critic, collection_policy
 from quadrl.objectives import ON_POLICY
 from quadrl.training.checkpoint import CHECKPOINT_NAME, load_checkpoint, save_checkpoint
 from quadrl.training.factory import make_env, make_loss, model_kwargs
-from quadrl.training.logger import RunLogger, truncate_csv
+from quadrl.training.logger import RunLogger, route_torchrl_logging, truncate_csv
 
 log = logging.getLogger(__name__)
 
@@ -74,6 +74,7 @@ def train(
     """
     run_dir = Path(run_dir)
     device = resolve_device(cfg.device)
+    route_torchrl_logging()
     if cfg.torch_threads is not None:
         torch.set_num_threads(cfg.torch_threads)
     torch.manual_seed(cfg.seed)
