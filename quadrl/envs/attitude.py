@@ -24,7 +24,8 @@ class QuadrotorAttitudeEnv(EnvBase):
     ``(N, 6)`` = ``[(attitude - desired) / angle_limit, rates / rate_limit]``. The action
     ``(N, 4)`` is the rotor throttles ``a_i = Omega_i^2 / Omega_m^2``; values outside [0, 1]
     saturate (are clipped), NaN or infinite values raise. ``("next", "applied_action")`` is
-    the throttle actually applied.
+    the throttle actually applied. Conventions (units, order, signs, rotor numbering and
+    spin, Euler angles, normalisation): ``docs/spec.md``.
 
     Reward (Eq. 18) on the attitude error ``e``: ``-alpha |e| - beta |rates|^2``. An episode
     terminates when any angle leaves ``+-angle_limit`` and is truncated after

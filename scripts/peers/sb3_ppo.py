@@ -1,15 +1,16 @@
-"""Stable-Baselines3's PPO over a batched ``VecEnv`` of the same task, used only as a
-reference point by ``scripts/bench_train.py`` (``pip install stable-baselines3``; not a
-quadrl dependency).
+"""Stable-Baselines3's PPO on quadrl's Gymnasium vector env, used only as a reference point
+by ``scripts/bench_train.py`` (``stable-baselines3`` is in the ``dev`` extra).
 
-The ``VecEnv`` steps all envs at once with :class:`peers.vec_env.BatchedAttitudeEnv`. SB3
-samples an unbounded Gaussian and clips it to the action space, so the space is
-``[-1, 1]^4`` and the wrapper applies ``throttle = 0.5 + 0.5 a``: the same parameterisation
-as quadrl's actor (mean ``0.5 + 0.5 net(obs)``, std ``0.5 exp(log_std)`` in throttle
-units). Truncations carry ``TimeLimit.truncated`` and ``terminal_observation`` so that SB3
-bootstraps through them, as quadrl's GAE does. Hyperparameters come from the quadrl run's
-``TrainConfig`` (2 x 64 tanh nets, orthogonal init, n_steps = frames_per_batch / num_envs,
-batch_size = frames_per_batch / num_minibatches, linear learning-rate decay).
+The env is :class:`quadrl.gym.AttitudeVectorEnv` (the training env itself, one batched
+torch step per call) with ``SAME_STEP`` autoreset, through :func:`quadrl.gym.sb3.sb3_vec_env`.
+SB3 samples an unbounded Gaussian and clips it to the action space, so the space is
+rescaled to ``[-1, 1]^4`` (``throttle = 0.5 + 0.5 a``, on the whole batch at once), the
+same parameterisation as quadrl's actor (mean ``0.5 + 0.5 net(obs)``, std
+``0.5 exp(log_std)`` in throttle units). Truncations carry ``TimeLimit.truncated`` and
+``terminal_observation`` so that SB3 bootstraps through them, as quadrl's GAE does.
+Hyperparameters come from the quadrl run's ``TrainConfig`` (2 x 64 tanh nets, orthogonal
+init, n_steps = frames_per_batch / num_envs, batch_size = frames_per_batch /
+num_minibatches, linear learning-rate decay).
 """
 
 from __future__ import annotations
@@ -19,65 +20,12 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-import gymnasium as gym
-import numpy as np
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.vec_env import VecEnv
 
-from peers.vec_env import BatchedAttitudeEnv
 from quadrl.config import TrainConfig
-
-
-class TorchAttitudeVecEnv(VecEnv):
-    """SB3 ``VecEnv`` over :class:`BatchedAttitudeEnv` (one batched torch step per call)."""
-
-    def __init__(self, env: BatchedAttitudeEnv) -> None:
-        self.env = env
-        obs_space = gym.spaces.Box(-np.inf, np.inf, (6,), np.float32)
-        act_space = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
-        super().__init__(env.n, obs_space, act_space)
-        self._actions: np.ndarray | None = None
-
-    def reset(self) -> np.ndarray:
-        return self.env.reset().numpy()
-
-    def step_async(self, actions: np.ndarray) -> None:
-        self._actions = actions
-
-    def step_wait(self):
-        throttle = 0.5 + 0.5 * torch.as_tensor(self._actions, dtype=torch.float32)
-        obs, reward, term, trunc, final_obs = self.env.step(throttle)
-        done = (term | trunc).numpy()
-        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
-        if done.any():
-            final = final_obs.numpy()
-            only_trunc = (trunc & ~term).numpy()
-            for i in np.flatnonzero(done):
-                infos[i] = {
-                    "terminal_observation": final[i],
-                    "TimeLimit.truncated": bool(only_trunc[i]),
-                }
-        return obs.numpy(), reward.numpy(), done, infos
-
-    def close(self) -> None:
-        pass
-
-    def get_attr(self, attr_name, indices=None):
-        return [getattr(self, attr_name)] * self.num_envs
-
-    def set_attr(self, attr_name, value, indices=None) -> None:
-        setattr(self, attr_name, value)
-
-    def env_method(self, method_name, *args, indices=None, **kwargs):
-        return [getattr(self, method_name)(*args, **kwargs)] * self.num_envs
-
-    def env_is_wrapped(self, wrapper_class, indices=None):
-        return [False] * self.num_envs
-
-    def seed(self, seed: int | None = None):
-        return [None] * self.num_envs
+from quadrl.gym.sb3 import sb3_vec_env
 
 
 class _IterationCallback(BaseCallback):
@@ -124,7 +72,7 @@ def train(
     lr = cfg.optim.lr
     model = PPO(
         "MlpPolicy",
-        TorchAttitudeVecEnv(BatchedAttitudeEnv(cfg.env, seed=cfg.seed)),
+        sb3_vec_env(cfg.env.num_envs, env_cfg=cfg.env),  # the run's env, no SAS
         learning_rate=(lambda progress: lr * progress) if cfg.optim.anneal_lr else lr,
         n_steps=fpb // cfg.env.num_envs,
         batch_size=fpb // a.num_minibatches,
