@@ -10,11 +10,12 @@ from __future__ import annotations
 import math
 
 import torch
-from tensordict.nn import TensorDictModule, TensorDictSequential
+from tensordict.nn import InteractionType, TensorDictModule, TensorDictSequential, interaction_type
 from torch import Tensor, nn
 from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
 
 from quadrl import keys
+from quadrl.objectives.distributions import gaussian_log_prob
 
 INITS = ("orthogonal", "normal")
 
@@ -92,7 +93,33 @@ class PerDimensionLogProb(nn.Module):
     """Per-dimension Gaussian log-density ``(*B, D)`` of the action under (loc, scale)."""
 
     def forward(self, loc: Tensor, scale: Tensor, action: Tensor) -> Tensor:
-        return torch.distributions.Normal(loc, scale).log_prob(action)
+        return gaussian_log_prob(loc, scale, action)
+
+
+class GaussianSampler(nn.Module):
+    """The collection step of a :class:`GaussianHead` actor in one call, on tensors.
+
+    ``obs -> (loc, scale, action, log_prob, log_prob_dims)``: the head once, one Gaussian
+    sample (``torch.normal(loc, scale)``, the draw TorchRL's ``IndependentNormal.sample``
+    makes, so the same global RNG stream gives the same actions), the per-dimension
+    log-densities (Eq. 9) and their sum, the joint log-density. Under a deterministic
+    exploration type (``DETERMINISTIC``, ``MODE``, ``MEAN``) the action is the mean.
+    """
+
+    def __init__(self, head: GaussianHead) -> None:
+        super().__init__()
+        self.head = head
+
+    def forward(self, obs: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+        loc, scale = self.head(obs)
+        mode = interaction_type()
+        with torch.no_grad():
+            if mode is InteractionType.RANDOM:
+                action = torch.normal(loc, scale)
+            else:
+                action = loc.detach().clone()
+        dims = gaussian_log_prob(loc, scale, action)
+        return loc, scale, action, dims.sum(-1), dims
 
 
 def build_actor(action_spec, obs_dim: int = 6, **head_kwargs) -> ProbabilisticActor:
@@ -119,15 +146,42 @@ def build_actor(action_spec, obs_dim: int = 6, **head_kwargs) -> ProbabilisticAc
     )
 
 
-def collection_policy(actor: ProbabilisticActor) -> TensorDictSequential:
-    """The actor followed by a module that stores the behaviour policy's per-dimension
-    log-probs under ``"action_log_prob_dims"`` at collection time (DWC needs them)."""
+def gaussian_head(actor) -> GaussianHead | None:
+    """The :class:`GaussianHead` of an actor made by :func:`build_actor` (reading
+    ``"observation"``, writing ``"loc"``, ``"scale"``), or ``None`` for any other actor."""
+    module = getattr(actor, "module", None)
+    first = module[0] if isinstance(module, nn.ModuleList) and len(module) == 2 else None
+    if not isinstance(first, TensorDictModule) or not isinstance(first.module, GaussianHead):
+        return None
+    if list(first.in_keys) != [keys.OBSERVATION] or list(first.out_keys) != [keys.LOC, keys.SCALE]:
+        return None
+    return first.module
+
+
+def collection_policy(actor: ProbabilisticActor) -> TensorDictModule:
+    """The policy the collector runs: ``"observation"`` -> ``"loc"``, ``"scale"``,
+    ``"action"``, the joint ``"action_log_prob"`` and the behaviour policy's per-dimension
+    log-probs ``"action_log_prob_dims"`` (DWC needs them).
+
+    For an actor of :func:`build_actor` this is one :class:`GaussianSampler` module sharing
+    the actor's parameters: one distribution evaluation per step instead of the actor's
+    ``IndependentNormal`` plus a second per-dimension ``Normal``, with the same numbers and
+    the same RNG draws. Any other probabilistic actor is followed by a
+    :class:`PerDimensionLogProb` module.
+    """
+    head = gaussian_head(actor)
+    if head is not None:
+        return TensorDictModule(
+            GaussianSampler(head),
+            in_keys=[keys.OBSERVATION],
+            out_keys=[keys.LOC, keys.SCALE, "action", "action_log_prob", keys.LOG_PROB_DIMS],
+        )
     store = TensorDictModule(
         PerDimensionLogProb(),
         in_keys=[keys.LOC, keys.SCALE, "action"],
         out_keys=[keys.LOG_PROB_DIMS],
     )
-    return TensorDictSequential(actor, store)
+    return TensorDictSequential(actor, store)  # type: ignore[return-value]
 
 
 def build_critic(

@@ -21,8 +21,8 @@
    (``scripts/peers/sb3_ppo.py``), on the same dynamics, with quadrl ``ppo``'s
    hyperparameters.
 4. ``--profile``: cProfile of steady-state iterations of ``ppo``, grouped by where the time
-   goes; ``--fast`` re-runs ``ppo`` with speed-ups monkeypatched into the loop (the library
-   files are not touched); ``--sweep`` adds runs with hyperparameter overrides (of ``ppo``,
+   goes (the speed-ups it found are library code now: GAE without vmap, the lean losses and
+   collection policy); ``--sweep`` adds runs with hyperparameter overrides (of ``ppo``,
    another variant via ``algo=X``, or a peer via ``peer=plain|sb3``).
 
 Runs are interleaved (seeds outer, configurations inner) because other processes share
@@ -30,7 +30,7 @@ the machine: load drift then hits every configuration alike. Timings stay noisy.
 
 Usage:
     python scripts/bench_train.py --quick                     # smoke test, ~2 min
-    python scripts/bench_train.py --seeds 5 --sas-seeds 3 --peers --fast --profile --sweep \
+    python scripts/bench_train.py --seeds 5 --sas-seeds 3 --peers --profile --sweep \
         --write docs/benchmarks.md
 """
 
@@ -48,11 +48,10 @@ import sys
 import tempfile
 import time
 from collections import defaultdict
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from functools import partial
 from pathlib import Path
 from typing import Any
-from unittest import mock
 
 import torch
 import torchrl
@@ -221,16 +220,6 @@ def run_quadrl(overrides: list[str], seed: int, cap: int, every: int, passes) ->
     return watch.result()
 
 
-def _patched(overrides: list[str], seed: int, cap: int, every: int) -> dict[str, Any]:
-    with fast_update():
-        return run_quadrl(overrides, seed, cap, every, base_pass)
-
-
-def _under_patch(runner: Callable[..., dict[str, Any]], **kwargs: Any) -> dict[str, Any]:
-    with fast_update():
-        return runner(**kwargs)
-
-
 def run_peer(
     name: str, overrides: list[str], seed: int, cap: int, every: int, passes
 ) -> dict[str, Any]:
@@ -375,45 +364,6 @@ def _part(file: str, fn: str) -> str:
     return "other Python"
 
 
-UPDATE_KEYS = (
-    "observation",
-    "action",
-    "action_log_prob",
-    "action_log_prob_dims",
-    "advantage",
-    "value_target",
-    "state_value",
-)
-
-
-def _no_gae(td):  # GAE already ran on the full batch
-    return td
-
-
-@contextlib.contextmanager
-def fast_update() -> Iterator[None]:
-    """Proposed fixes in ``quadrl/training/loop.py``: (1) in ``_update``, keep only the keys
-    that the loss reads before the batch goes into the replay buffer (every minibatch
-    otherwise gathers all ~30 keys of the collected batch; the library does this itself
-    since d264d00, where this part is a no-op); (2) build ``GAE`` with
-    ``deactivate_vmap=True`` (one critic call on obs and one on next obs instead of vmap)."""
-    original, gae = loop._update, loop.GAE
-
-    def _update(cfg, batch, advantage, loss_module, optim, replay, reuse=None):
-        if reuse is not None:  # DISC batch reuse needs the full batches
-            return original(cfg, batch, advantage, loss_module, optim, replay, reuse)
-        with torch.no_grad():
-            advantage(batch)
-        slim = batch.select(*[k for k in UPDATE_KEYS if k in batch])
-        return original(cfg, slim, _no_gae, loss_module, optim, replay)
-
-    def make_gae(*a, **kw):
-        return gae(*a, deactivate_vmap=True, **kw)
-
-    with mock.patch.object(loop, "_update", _update), mock.patch.object(loop, "GAE", make_gae):
-        yield
-
-
 # ---------------------------------------------------------------- report
 def machine() -> dict[str, str]:
     cpu = platform.processor() or "?"
@@ -500,14 +450,13 @@ def main() -> None:
         metavar="OVERRIDES",
         help="cProfile ppo iterations at the default settings and with these override sets",
     )
-    ap.add_argument("--fast", action="store_true", help="ppo with monkeypatched speed-ups")
     ap.add_argument(
         "--sweep",
         nargs="*",
         default=None,
         metavar="OVERRIDES",
         help="extra runs, one override set each ('a=1,b=2'; 'algo=X' picks the variant, "
-        "default ppo; 'peer=plain|sb3' a peer; 'patch=fast' runs under --fast's patches); "
+        "default ppo; 'peer=plain|sb3' a peer); "
         "given with no values: a built-in list",
     )
     ap.add_argument("--no-throughput", action="store_true")
@@ -591,13 +540,6 @@ def main() -> None:
                 ),
             )
         )
-    if args.fast:
-        jobs.append(
-            (
-                "ppo, slim replay keys + GAE without vmap (monkeypatched)",
-                partial(_patched, ["algo=ppo", *common], cap=cap, every=args.every),
-            )
-        )
     for s in DEFAULT_SWEEP if args.sweep == [] else args.sweep or []:
         ov = [o for o in s.split(",") if o]
         peer = next((o.split("=", 1)[1] for o in ov if o.startswith("peer=")), None)
@@ -619,9 +561,8 @@ def main() -> None:
             )
             continue
         variant = next((o.split("=", 1)[1] for o in ov if o.startswith("algo=")), "ppo")
-        patched = "patch=fast" in ov
-        rest = [o for o in ov if not o.startswith(("algo=", "patch="))]
-        label = f"{variant}{' (patched)' if patched else ''} {' '.join(rest)}"
+        rest = [o for o in ov if not o.startswith("algo=")]
+        label = f"{variant} {' '.join(rest)}"
         runner = partial(
             run_quadrl,
             [f"algo={variant}", *common, *rest],
@@ -629,7 +570,7 @@ def main() -> None:
             every=args.every,
             passes=passes_for(variant),
         )
-        jobs.append((label, partial(_under_patch, runner) if patched else runner))
+        jobs.append((label, runner))
     if args.peers:
         from peers.vec_env import check_against_quadrl
 
@@ -724,7 +665,6 @@ DEFAULT_SWEEP = [
     "optim.lr=1e-3",
     "optim.lr=1e-3,algo.num_epochs=2",
     "optim.lr=1e-3,algo.num_epochs=2,collector.frames_per_batch=16384",
-    "patch=fast,optim.lr=1e-3,algo.num_epochs=2,collector.frames_per_batch=16384",
     "algo=ppo_dwc,optim.lr=1e-3,algo.num_epochs=2,collector.frames_per_batch=16384",
     "algo=ppo_pd,optim.lr=1e-3,algo.num_epochs=2,collector.frames_per_batch=16384",
     "algo=ppo_dwc_pd,optim.lr=1e-3,algo.num_epochs=2,collector.frames_per_batch=16384",

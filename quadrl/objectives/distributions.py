@@ -8,6 +8,8 @@ are supported.
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import Tensor
 from torch.distributions import Distribution, Independent
@@ -60,6 +62,31 @@ def per_dimension_log_prob(dist: Distribution, action: Tensor) -> Tensor:
             f"shape {tuple(action.shape)}"
         )
     return log_prob
+
+
+_LOG_SQRT_2PI = math.log(math.sqrt(2 * math.pi))
+
+
+def gaussian_log_prob(loc: Tensor, scale: Tensor, value: Tensor) -> Tensor:
+    """Per-dimension Gaussian log-density ``log N(value; loc, scale)`` (Eq. 9), ``(*B, D)``.
+
+    The arithmetic of ``torch.distributions.Normal.log_prob`` op for op (so the numbers are
+    bitwise those of TorchRL's ``IndependentNormal`` before its sum over ``D``), without
+    building a distribution object: the collection policy and the lean losses call it once
+    per step / minibatch on tensors they already hold.
+
+    Args:
+        loc: ``(*B, D)`` means. scale: ``(*B, D)`` standard deviations (> 0).
+        value: ``(*B, D)`` actions.
+    """
+    var = scale**2
+    return -((value - loc) ** 2) / (2 * var) - scale.log() - _LOG_SQRT_2PI
+
+
+def gaussian_entropy(scale: Tensor) -> Tensor:
+    """Per-dimension Gaussian entropy ``0.5 + 0.5 log(2 pi) + log(scale)``, ``(*B, D)``
+    (``torch.distributions.Normal.entropy`` op for op)."""
+    return 0.5 + 0.5 * math.log(2 * math.pi) + torch.log(scale)
 
 
 def joint_distribution(dist: Distribution) -> Distribution:

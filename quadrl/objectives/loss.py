@@ -22,6 +22,7 @@ from torchrl.objectives import ClipPPOLoss
 from quadrl import keys
 from quadrl.objectives import dwc
 from quadrl.objectives.distributions import joint_distribution, per_dimension_log_prob
+from quadrl.objectives.lean import LeanGaussian, LeanPathMixin
 
 ON_POLICY = "on_policy"
 """(*B,) bool: the sample was collected by the policy of the current iteration (Alg. 1)."""
@@ -29,7 +30,7 @@ ON_POLICY = "on_policy"
 _UNSUPPORTED = ("delay_actor", "max_importance_ratio")
 
 
-class DimensionWiseClipPPOLoss(ClipPPOLoss):
+class DimensionWiseClipPPOLoss(LeanPathMixin, ClipPPOLoss):
     """PPO loss with DISC's dimension-wise clipping and adaptive IS loss (Eqs. (10)-(13)).
 
     Per sample ``t`` and action dimension ``d``, ``rho_{t,d} = pi_d(a_d|s) / mu_d(a_d|s)``,
@@ -193,7 +194,9 @@ class DimensionWiseClipPPOLoss(ClipPPOLoss):
         self.alpha_is.fill_(alpha)
         return alpha
 
-    def _log_ratio_dims(self, tensordict: TensorDictBase) -> tuple[Tensor, Distribution]:
+    def _log_ratio_dims(
+        self, tensordict: TensorDictBase
+    ) -> tuple[Tensor, Distribution | LeanGaussian]:
         """Current per-dimension log-ratios ``(*B, D)`` against the stored behaviour log-probs."""
         key = self.tensor_keys.sample_log_prob_dims
         behaviour = tensordict.get(key, None)
@@ -205,13 +208,18 @@ class DimensionWiseClipPPOLoss(ClipPPOLoss):
         action = tensordict.get(self.tensor_keys.action)
         if behaviour.requires_grad or action.requires_grad:
             raise RuntimeError(f"stored {key!r} and the action must not require grad")
-        with (
-            self.actor_network_params.to_module(self.actor_network, preserve_module_state=False)
-            if self.functional
-            else contextlib.nullcontext()
-        ):
-            dist = self.actor_network.get_dist(tensordict)
-        current = per_dimension_log_prob(dist, action)
+        lean = self.lean_distribution(tensordict)
+        if lean is not None:
+            current = lean.log_prob_dims(action)
+        else:
+            with (
+                self.actor_network_params.to_module(self.actor_network, preserve_module_state=False)
+                if self.functional
+                else contextlib.nullcontext()
+            ):
+                torch_dist = self.actor_network.get_dist(tensordict)
+            current = per_dimension_log_prob(torch_dist, action)
+        dist: Distribution | LeanGaussian = torch_dist if lean is None else lean
         if current.shape != behaviour.shape:
             raise ValueError(
                 f"stored {key!r} has shape {tuple(behaviour.shape)}, the current per-dimension "
@@ -272,7 +280,8 @@ class DimensionWiseClipPPOLoss(ClipPPOLoss):
             out.set("loss_is", self.alpha_is * j_is)
 
         if self.entropy_bonus:
-            entropy = self._get_entropy(joint_distribution(dist), adv_shape=batch_shape)
+            joint = dist if isinstance(dist, LeanGaussian) else joint_distribution(dist)
+            entropy = self._get_entropy(joint, adv_shape=batch_shape)
             loss_entropy = self._weighted_loss_entropy(entropy)
             out.set("loss_entropy", self._reduce_loss(loss_entropy, tensordict))
             out.set("entropy", dwc.masked_mean(entropy.detach().squeeze(-1), mask))

@@ -7,7 +7,7 @@ from typing import Any
 
 import torch
 from torchrl.envs import Compose, RewardSum, TransformedEnv
-from torchrl.objectives import ClipPPOLoss, LossModule
+from torchrl.objectives import LossModule
 
 from quadrl.config import AlgoConfig, EnvConfig, ModelConfig, ParamsConfig, SasConfig
 from quadrl.controllers.laws import PDGains
@@ -91,7 +91,8 @@ def make_env(
 
 
 def make_loss(algo: AlgoConfig, actor, critic) -> LossModule:
-    """``ClipPPOLoss`` (joint ratio) or :class:`DimensionWiseClipPPOLoss` (DISC)."""
+    """``ClipPPOLoss`` (joint ratio; :class:`~quadrl.objectives.lean.LeanClipPPOLoss`, the
+    same loss on the lean path) or :class:`DimensionWiseClipPPOLoss` (DISC)."""
     common: dict[str, Any] = {
         "clip_epsilon": algo.clip_epsilon,
         "entropy_bonus": algo.entropy_coeff > 0,
@@ -102,7 +103,9 @@ def make_loss(algo: AlgoConfig, actor, critic) -> LossModule:
         "clip_value": algo.clip_value,
     }
     if algo.loss == "clip":
-        return ClipPPOLoss(actor, critic, **common)
+        from quadrl.objectives.lean import LeanClipPPOLoss
+
+        return LeanClipPPOLoss(actor, critic, **common)
     from quadrl.objectives import DimensionWiseClipPPOLoss
 
     d = algo.dwc

@@ -11,7 +11,6 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections import defaultdict
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,6 +18,7 @@ from typing import Any
 
 import torch
 from tensordict import TensorDict
+from torch import Tensor
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacement
 from torchrl.objectives.value import GAE
@@ -86,8 +86,13 @@ def train(
         device
     )
     loss_module = make_loss(cfg.algo, actor, critic)
+    # without vmap: two plain critic calls (obs, next obs) cost half of the vmapped one on CPU
     advantage = GAE(
-        gamma=cfg.algo.gamma, lmbda=cfg.algo.lmbda, value_network=critic, average_gae=False
+        gamma=cfg.algo.gamma,
+        lmbda=cfg.algo.lmbda,
+        value_network=critic,
+        average_gae=False,
+        deactivate_vmap=True,
     )
     optim = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr, eps=cfg.optim.eps)
 
@@ -249,27 +254,49 @@ def _update(
         )
     replay.empty()
     replay.extend(data)
-    minibatches = max(1, len(data) // replay.batch_size)
-    sums: dict[str, float] = defaultdict(float)
+    # the buffer's own storage and sampler, without the ReplayBuffer.sample wrapper (locks,
+    # transforms, prefetch): the same indices from the same RNG, a third of the per-call cost
+    storage, sampler, size = replay.storage, replay.sampler, replay.batch_size
+    minibatches = max(1, len(data) // size)
+    sums: dict[str, Tensor] = {}
     steps = 0
     params = list(loss_module.parameters())
     for _ in range(cfg.algo.num_epochs):
         for _ in range(minibatches):
-            out = loss_module(replay.sample())
+            index, _info = sampler.sample(storage, size)
+            out = loss_module(storage.get(index))
             loss = sum(v for k, v in out.items() if k.startswith("loss_"))
             optim.zero_grad(set_to_none=True)
             loss.backward()
             grad_norm = torch.nn.utils.clip_grad_norm_(params, cfg.optim.max_grad_norm)
             optim.step()
             steps += 1
-            sums["grad_norm"] += float(grad_norm)
+            # summed on the device: one host sync per iteration, not one per scalar and step
+            _accumulate(sums, "grad_norm", grad_norm)
             for k, v in out.items():
                 if v.numel() == 1:
-                    sums[k] += float(v.detach())
-    stats = {k: v / steps for k, v in sums.items()} | extra
+                    _accumulate(sums, k, v)
+    stats = _to_floats(sums, steps) | extra
     if cfg.algo.loss == "dwc" and "J_IS" in stats:
         stats["alpha_is"] = float(loss_module.update_alpha_is(stats["J_IS"]))  # Eq. 12
     return stats
+
+
+def _accumulate(sums: dict[str, Tensor], key: str, value: Tensor) -> None:
+    value = value.detach().reshape(())
+    if key in sums:
+        sums[key] += value
+    else:
+        sums[key] = value.to(torch.float64, copy=True)
+
+
+def _to_floats(sums: dict[str, Tensor], steps: int) -> dict[str, float]:
+    """Means over ``steps`` as Python floats, with a single device-to-host copy."""
+    if not sums:
+        return {}
+    names = list(sums)
+    values = (torch.stack([sums[k] for k in names]) / steps).tolist()
+    return dict(zip(names, values, strict=True))
 
 
 class EpisodeWindow:

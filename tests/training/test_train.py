@@ -135,3 +135,36 @@ def test_wandb_offline_run_is_written_without_network(compose_cfg, tiny, tmp_pat
     runs = list((tmp_path / "wandb").glob("offline-run-*"))
     assert len(runs) == 1
     assert list(runs[0].glob("*.wandb")), "no offline run file for `wandb sync`"
+
+
+@pytest.mark.parametrize("algo", ["ppo", "ppo_dwc"])
+def test_lean_update_path_learns_exactly_what_the_torchrl_path_learns(
+    compose_cfg, tiny, tmp_path, algo, monkeypatch
+):
+    # Two iterations with the lean losses and the fused collection policy, two with
+    # TorchRL's get_dist / ValueOperator path and the actor + second-Normal policy: the
+    # parameters after the same seed must be bitwise equal ("nothing changes what is learned").
+    from tensordict.nn import TensorDictModule, TensorDictSequential
+
+    from quadrl import keys
+    from quadrl.models import PerDimensionLogProb
+    from quadrl.objectives.lean import LeanPathMixin
+    from quadrl.training import loop
+
+    typed, container, _ = prepare(compose_cfg(*tiny, f"algo={algo}"))
+    lean = train(typed, tmp_path / "lean", container, max_iterations=2)
+
+    def stock_policy(actor):
+        store = TensorDictModule(
+            PerDimensionLogProb(), [keys.LOC, keys.SCALE, "action"], [keys.LOG_PROB_DIMS]
+        )
+        return TensorDictSequential(actor, store)
+
+    monkeypatch.setattr(LeanPathMixin, "lean", False)
+    monkeypatch.setattr(loop, "collection_policy", stock_policy)
+    stock = train(typed, tmp_path / "stock", container, max_iterations=2)
+    a, b = load_checkpoint(lean.checkpoint)["loss"], load_checkpoint(stock.checkpoint)["loss"]
+    assert a.keys() == b.keys()
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+    assert lean.history[-1]["loss_objective"] == stock.history[-1]["loss_objective"]

@@ -1,0 +1,183 @@
+"""The lean per-minibatch path of the PPO losses: networks on tensors, one Gaussian.
+
+TorchRL's ``ClipPPOLoss`` evaluates the policy through ``ProbabilisticActor.get_dist``
+(a ``TensorDictModule`` call, a ``TensorDictSequential`` pass, an ``IndependentNormal``
+over a ``Normal``) and the critic through a ``ValueOperator``; the analytic entropy is then
+checked with ``entropy.isfinite().all()``, a host sync on CUDA. For the actors of
+:func:`quadrl.models.build_actor` and a plain ``ValueOperator`` critic the same numbers
+come from calling the two ``nn.Module`` s on the observation tensor and evaluating the
+Gaussian formulas once (:func:`~quadrl.objectives.distributions.gaussian_log_prob`,
+:func:`~quadrl.objectives.distributions.gaussian_entropy`), op for op as
+``torch.distributions.Normal`` does, so the losses, their gradients and what is learned are
+unchanged. :class:`LeanPathMixin` overrides the three hooks of ``PPOLoss`` that do this
+(``_get_cur_log_prob``, ``_get_entropy``, ``loss_critic``) and falls back to TorchRL's own
+code for any configuration it does not cover (another actor or critic, composite actions,
+a delayed actor, value normalisation, per-head entropy coefficients).
+"""
+
+from __future__ import annotations
+
+import contextlib
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule
+from torch import Tensor, nn
+from torchrl.objectives import ClipPPOLoss
+from torchrl.objectives.ppo import PPOLoss, _clip_value_loss
+from torchrl.objectives.utils import distance_loss
+
+from quadrl import keys
+from quadrl.objectives.distributions import gaussian_entropy, gaussian_log_prob
+
+
+class LeanGaussian:
+    """A diagonal Gaussian policy output ``(loc, scale)``, each ``(*B, D)``, without a
+    ``torch.distributions`` object. ``log_prob`` and ``entropy`` are joint (summed over D),
+    as for TorchRL's ``IndependentNormal``; :meth:`log_prob_dims` keeps the dimensions."""
+
+    __slots__ = ("loc", "scale")
+
+    def __init__(self, loc: Tensor, scale: Tensor) -> None:
+        self.loc = loc
+        self.scale = scale
+
+    def log_prob_dims(self, value: Tensor) -> Tensor:
+        return gaussian_log_prob(self.loc, self.scale, value)
+
+    def log_prob(self, value: Tensor) -> Tensor:
+        return self.log_prob_dims(value).sum(-1)
+
+    def entropy(self) -> Tensor:
+        return gaussian_entropy(self.scale).sum(-1)
+
+
+def _plain_critic(critic: Any) -> nn.Module | None:
+    """The ``nn.Module`` of a ``ValueOperator`` ``"observation" -> "state_value"``."""
+    if not isinstance(critic, TensorDictModule) or isinstance(critic.module, TensorDictModule):
+        return None
+    if list(critic.in_keys) != [keys.OBSERVATION] or list(critic.out_keys) != ["state_value"]:
+        return None
+    module = critic.module
+    return module if isinstance(module, nn.Module) else None
+
+
+class LeanPathMixin:
+    """Mix in before a ``PPOLoss`` subclass (``class L(LeanPathMixin, ClipPPOLoss)``).
+
+    Attribute ``lean`` (default ``True``) switches the lean path off, for comparisons.
+    """
+
+    lean: bool = True
+
+    # set by the PPOLoss base class
+    actor_network: Any
+    critic_network: Any
+    actor_network_params: Any
+    critic_network_params: Any
+    functional: bool
+    tensor_keys: Any
+
+    def _lean_head(self) -> nn.Module | None:
+        from quadrl.models import gaussian_head  # models imports this package
+
+        cached = self.__dict__.get("_lean_head_cache")
+        if cached is None:
+            ok = (
+                self.lean
+                and not getattr(self, "delay_actor", False)
+                and getattr(self, "max_importance_ratio", None) is None
+                and self.tensor_keys.action == "action"
+            )
+            cached = (gaussian_head(self.actor_network) if ok else None,)
+            self.__dict__["_lean_head_cache"] = cached
+        return cached[0] if self.lean else None
+
+    def _lean_value_net(self) -> nn.Module | None:
+        cached = self.__dict__.get("_lean_critic_cache")
+        if cached is None:
+            ok = (
+                self.lean
+                and getattr(self, "advantage_norm", None) is None
+                and self.tensor_keys.value == "state_value"
+                and type(self)._critic_loss_inputs is PPOLoss._critic_loss_inputs  # type: ignore[attr-defined]
+            )
+            cached = (_plain_critic(self.critic_network) if ok else None,)
+            self.__dict__["_lean_critic_cache"] = cached
+        return cached[0] if self.lean else None
+
+    def _params_ctx(self, params: Any, module: nn.Module):
+        if not self.functional:
+            return contextlib.nullcontext()
+        return params.to_module(module, preserve_module_state=False)
+
+    def lean_distribution(self, tensordict: TensorDictBase) -> LeanGaussian | None:
+        """The current policy on the minibatch's observations, or ``None`` off the lean path."""
+        head = self._lean_head()
+        if head is None:
+            return None
+        with self._params_ctx(self.actor_network_params, self.actor_network):
+            loc, scale = head(tensordict.get(keys.OBSERVATION))
+        return LeanGaussian(loc, scale)
+
+    # ---- PPOLoss hooks
+    def _get_cur_log_prob(self, tensordict: TensorDictBase, params: Any = None):
+        dist = self.lean_distribution(tensordict) if params is None else None
+        if dist is None:
+            return super()._get_cur_log_prob(tensordict, params=params)  # type: ignore[misc]
+        action = tensordict.get(self.tensor_keys.action)
+        if action.requires_grad:
+            raise RuntimeError(f"tensordict stored {self.tensor_keys.action} requires grad.")
+        return dist.log_prob(action), dist, False
+
+    def _get_entropy(self, dist: Any, adv_shape: torch.Size):
+        if isinstance(dist, LeanGaussian):
+            # analytic and finite for a finite scale > 0: no MC fallback, no isfinite() sync
+            return dist.entropy().unsqueeze(-1)
+        return super()._get_entropy(dist, adv_shape)  # type: ignore[misc]
+
+    def loss_critic(self, tensordict: TensorDictBase):
+        net = self._lean_value_net()
+        if net is None:
+            return super().loss_critic(tensordict)  # type: ignore[misc]
+        target_return = tensordict.get(self.tensor_keys.value_target, None)
+        if target_return is None:
+            raise KeyError(f"the key {self.tensor_keys.value_target} was not found in the input")
+        clip_value = getattr(self, "clip_value", None)
+        old_state_value = tensordict.get(self.tensor_keys.value) if clip_value else None
+        if clip_value and old_state_value is None:
+            raise KeyError(f"clip_value is set, but {self.tensor_keys.value} is missing")
+        with self._params_ctx(self.critic_network_params, self.critic_network):
+            state_value = net(tensordict.get(keys.OBSERVATION))
+        loss_value = distance_loss(
+            target_return,
+            state_value,
+            loss_function=self.loss_critic_type,  # type: ignore[attr-defined]
+        )
+        clip_fraction = None
+        if clip_value:
+            loss_value, clip_fraction = _clip_value_loss(
+                old_state_value,
+                state_value,
+                clip_value,
+                target_return,
+                loss_value,
+                self.loss_critic_type,  # type: ignore[attr-defined]
+            )
+        explained_variance = None
+        if getattr(self, "log_explained_variance", False):
+            with torch.no_grad():
+                tgt, pred = target_return.detach(), state_value.detach()
+                eps = torch.finfo(tgt.dtype).eps
+                resid = torch.var(tgt - pred, correction=0, dim=0)
+                total = torch.var(tgt, correction=0, dim=0)
+                explained_variance = 1.0 - resid / (total + eps)
+        if self._has_critic:  # type: ignore[attr-defined]
+            loss_value = self.critic_coeff * loss_value  # type: ignore[attr-defined]
+        return loss_value, clip_fraction, explained_variance
+
+
+class LeanClipPPOLoss(LeanPathMixin, ClipPPOLoss):
+    """TorchRL's ``ClipPPOLoss`` (joint-ratio PPO, Eq. 7) on the lean path: same outputs,
+    same gradients, a fraction of the per-call cost (see the module docstring)."""

@@ -1,0 +1,116 @@
+"""The lean update path gives TorchRL's numbers exactly: losses, gradients, collected data."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from tensordict import TensorDict
+from tensordict.nn import set_interaction_type
+from torchrl.data import Bounded
+from torchrl.envs.utils import ExplorationType
+from torchrl.objectives import ClipPPOLoss
+
+from quadrl import keys
+from quadrl.models import PerDimensionLogProb, build_actor, build_critic, collection_policy
+from quadrl.objectives import DimensionWiseClipPPOLoss
+from quadrl.objectives.lean import LeanClipPPOLoss
+
+SPEC = Bounded(low=torch.zeros(4), high=torch.ones(4), shape=(4,))
+
+
+def _batch(actor, n: int = 512, seed: int = 0) -> TensorDict:
+    gen = torch.Generator().manual_seed(seed)
+    td = TensorDict(
+        {
+            keys.OBSERVATION: torch.randn(n, 6, generator=gen),
+            "advantage": torch.randn(n, 1, generator=gen),
+            "value_target": torch.randn(n, 1, generator=gen),
+            "state_value": torch.randn(n, 1, generator=gen),
+        },
+        batch_size=[n],
+    )
+    with torch.no_grad(), set_interaction_type(ExplorationType.RANDOM):
+        td = collection_policy(actor)(td)
+    with torch.no_grad():  # the policy moves away from the behaviour policy: clips bind
+        for p in actor.parameters():
+            p.add_(0.02 * torch.randn(p.shape, generator=gen))
+    return td
+
+
+def _losses_and_grads(loss_module, td, lean: bool):
+    loss_module.lean = lean
+    loss_module.__dict__.pop("_lean_head_cache", None)
+    loss_module.__dict__.pop("_lean_critic_cache", None)
+    out = loss_module(td.clone())
+    total = sum(v for k, v in out.items() if k.startswith("loss_"))
+    params = list(loss_module.parameters())
+    grads = torch.autograd.grad(total, params)
+    return out, grads
+
+
+@pytest.mark.parametrize(
+    "kind, options",
+    [
+        ("clip", {}),
+        ("clip", {"normalize_advantage": True, "clip_value": 0.2}),
+        ("dwc", {}),
+        ("dwc", {"normalize_advantage": True, "clip_value": 0.2, "aggregation": "mean"}),
+    ],
+)
+def test_lean_loss_equals_torchrl_path_exactly(kind, options):
+    torch.manual_seed(0)
+    actor, critic = build_actor(SPEC), build_critic()
+    td = _batch(actor)
+    common = {"clip_epsilon": 0.2, "entropy_coeff": 0.01, "critic_coeff": 0.5}
+    common["loss_critic_type"] = "l2"
+    cls = LeanClipPPOLoss if kind == "clip" else DimensionWiseClipPPOLoss
+    loss_module = cls(actor, critic, **common, **options)
+    assert loss_module._lean_head() is not None and loss_module._lean_value_net() is not None
+    stock, stock_grads = _losses_and_grads(loss_module, td, lean=False)
+    lean, lean_grads = _losses_and_grads(loss_module, td, lean=True)
+    assert 0.05 < float(lean["clip_fraction"]) < 0.95  # the clipped branches are exercised
+    assert set(stock.keys()) == set(lean.keys())
+    for k in stock.keys():  # noqa: SIM118 (iterating a TensorDict walks its batch dim)
+        assert torch.equal(stock[k], lean[k]), k
+    for g_stock, g_lean in zip(stock_grads, lean_grads, strict=True):
+        assert torch.equal(g_stock, g_lean)
+    if kind == "clip":  # and the stock path is TorchRL's own ClipPPOLoss
+        ref = ClipPPOLoss(actor, critic, **common, **options)(td.clone())
+        for k in ref.keys():  # noqa: SIM118
+            assert torch.equal(ref[k], lean[k]), k
+
+
+def test_lean_path_falls_back_for_other_networks():
+    torch.manual_seed(0)
+    actor, critic = build_actor(SPEC), build_critic()
+    critic.in_keys = ["other_observation"]  # not the plain observation critic
+    loss_module = LeanClipPPOLoss(actor, critic, delay_actor=True)
+    assert loss_module._lean_head() is None and loss_module._lean_value_net() is None
+
+
+def test_collection_policy_matches_actor_plus_second_normal():
+    torch.manual_seed(0)
+    actor = build_actor(SPEC)
+    obs = torch.randn(1000, 6)
+    from tensordict.nn import TensorDictModule, TensorDictSequential
+
+    reference = TensorDictSequential(
+        actor,
+        TensorDictModule(
+            PerDimensionLogProb(), [keys.LOC, keys.SCALE, "action"], [keys.LOG_PROB_DIMS]
+        ),
+    )
+    lean = collection_policy(actor)
+    assert isinstance(lean, TensorDictModule) and not isinstance(lean, TensorDictSequential)
+    outs = []
+    for policy in (reference, lean):
+        torch.manual_seed(7)
+        with torch.no_grad(), set_interaction_type(ExplorationType.RANDOM):
+            outs.append(policy(TensorDict({keys.OBSERVATION: obs}, [1000])))
+    ref, new = outs
+    for k in (keys.LOC, keys.SCALE, "action", "action_log_prob", keys.LOG_PROB_DIMS):
+        assert torch.equal(ref[k], new[k]), k
+    assert not torch.equal(new["action"], new[keys.LOC])  # it samples
+    with torch.no_grad(), set_interaction_type(ExplorationType.DETERMINISTIC):
+        det = lean(TensorDict({keys.OBSERVATION: obs}, [1000]))
+    assert torch.equal(det["action"], det[keys.LOC])
