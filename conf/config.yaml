@@ -10,7 +10,8 @@ defaults:
 
 seed: 0
 device: cpu
-torch_threads: 1          # 1 measured fastest on 2 cores (2 threads collapse under any other load); null = torch default
+torch_threads: 0          # 0 = auto: 1 + idle cores (load average, re-read every iteration, at most 4); N = exactly N; null = torch default
+compile: false            # torch.compile the loss forward/backward and the collection policy (CPU: slower, see docs/benchmarks.md)
 resume: null              # path to a checkpoint.pt (or its run dir) to continue
 progress: true
 

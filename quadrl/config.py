@@ -271,6 +271,13 @@ class SasConfig:
         valid="> 0",
         source="decision 17",
     )
+    fused: bool = doc(
+        True,
+        help="apply the law inside the env step (QuadrotorAttitudeEnv.fuse_sas: the same "
+        "numbers as TransformedEnv + StabilityAugmentationTransform, less per-step work)",
+        valid="bool",
+        source="docs/benchmarks.md",
+    )
 
     def __post_init__(self) -> None:
         if self.name == "none":
@@ -614,7 +621,18 @@ class TrainConfig:
     seed: int = doc(0, help="seed of torch and of the env's generator", valid="int")
     device: str = doc("cpu", help="torch device", valid="cpu, cuda, cuda:N, mps")
     torch_threads: int | None = doc(
-        1, help="torch intra-op threads; null = torch's default", valid="null or int >= 1"
+        0,
+        help="torch intra-op threads: 0 = auto (1 + idle cores by the load average, re-read "
+        "every iteration, at most 4); N = exactly N; null = torch's default",
+        valid="null or int >= 0",
+        source="docs/benchmarks.md",
+    )
+    compile: bool = doc(
+        False,
+        help="torch.compile the loss forward/backward and (Collector compile_policy) the "
+        "collection policy; slower on CPU",
+        valid="bool",
+        source="docs/benchmarks.md",
     )
     resume: str | None = doc(
         None,
@@ -640,7 +658,12 @@ class TrainConfig:
             "cpu, cuda, cuda:N or mps",
         )
         if self.torch_threads is not None:
-            _require(self.torch_threads >= 1, "torch_threads", self.torch_threads, ">= 1 or null")
+            _require(
+                self.torch_threads >= 0,
+                "torch_threads",
+                self.torch_threads,
+                ">= 1, 0 (auto: idle cores) or null",
+            )
         _require(
             self.collector.frames_per_batch % self.env.num_envs == 0,
             "collector.frames_per_batch",

@@ -2,14 +2,17 @@
 
 Measures (a) the raw dynamics (``quadrl.dynamics.integrate`` in a Python loop), (b) the bare
 ``QuadrotorAttitudeEnv`` and (c) the SAS-wrapped env through ``env.rollout(n_steps,
-policy=<fixed action>, break_when_any_done=False)``, optionally (d) ``torch.compile`` of the
-dynamics step, and, with ``--fast``, the same rollouts with the speed-ups proposed in
-``docs/benchmarks.md`` monkeypatched in (the library files are not touched). ``--breakdown``
-times the pieces of one SAS step and ``--profile`` groups a cProfile of a SAS rollout by
-package, to show where the time of a step goes.
+policy=<fixed action>, break_when_any_done=False)``, both as ``TransformedEnv(env,
+StabilityAugmentationTransform)`` and with the SAS fused into the env step
+(``QuadrotorAttitudeEnv.fuse_sas``, the training default), (d) the fused env in
+``rollout``'s own step loop stacked time-first, and (e) the same arithmetic in a plain
+torch loop without TensorDict or TorchRL (the reference of the 0.5x goal); optionally
+``torch.compile`` of the dynamics step and of the plain loop. ``--breakdown`` times the
+pieces of one SAS step and ``--profile`` groups a cProfile of a SAS rollout by package, to
+show where the time of a step goes. ``--device cuda`` runs everything on the GPU.
 
 Usage:
-    python scripts/bench_env.py --threads 1 --compile --fast --breakdown --profile \
+    python scripts/bench_env.py --threads 1 --compile --collector --breakdown --profile \
         --write docs/benchmarks.md
 """
 
@@ -26,8 +29,7 @@ import statistics
 import sys
 import time
 from collections import defaultdict
-from collections.abc import Callable, Iterator
-from unittest import mock
+from collections.abc import Callable
 
 import tensordict
 import torch
@@ -39,7 +41,7 @@ from torchrl.envs import TransformedEnv
 from torchrl.envs.utils import step_mdp
 
 from quadrl import keys
-from quadrl.controllers import get_preset
+from quadrl.controllers.laws import pd_gain_matrix
 from quadrl.dynamics import integrate
 from quadrl.envs import QuadrotorAttitudeEnv
 from quadrl.transforms import StabilityAugmentationTransform
@@ -53,8 +55,10 @@ def time_runs(fn: Callable[[], object], repeats: int) -> list[float]:
     fn()  # warm-up (allocator, lazy init, compilation)
     out = []
     for _ in range(repeats):
+        sync()
         t0 = time.perf_counter()
         fn()
+        sync()
         out.append(time.perf_counter() - t0)
     return out
 
@@ -73,22 +77,39 @@ def fixed_policy(action: torch.Tensor) -> Callable[[TensorDictBase], TensorDictB
 
 
 # ---------------------------------------------------------------- the measured things
-def make_env(n: int, sas: bool, **kwargs) -> QuadrotorAttitudeEnv | TransformedEnv:
-    env = QuadrotorAttitudeEnv(n, seed=0, **kwargs)
+DEVICE = torch.device("cpu")
+
+
+def make_env(
+    n: int, sas: bool, fused: bool = False, **kwargs
+) -> QuadrotorAttitudeEnv | TransformedEnv:
+    env = QuadrotorAttitudeEnv(n, seed=0, device=DEVICE, **kwargs)
+    if sas and fused:
+        env.fuse_sas(StabilityAugmentationTransform("param_iii"))
+        return env
     return TransformedEnv(env, StabilityAugmentationTransform("param_iii")) if sas else env
 
 
+def zeros(*shape: int) -> torch.Tensor:
+    return torch.zeros(*shape, device=DEVICE)
+
+
+def sync() -> None:
+    if DEVICE.type == "cuda":
+        torch.cuda.synchronize(DEVICE)
+
+
 def bench_raw(n: int, steps: int, repeats: int, compiled: bool = False):
-    env = QuadrotorAttitudeEnv(n, seed=0)
+    env = QuadrotorAttitudeEnv(n, seed=0, device=DEVICE)
     c, p = env.coefficients, env.params
-    throttle = torch.full((n, 4), 0.5)
+    throttle = torch.full((n, 4), 0.5, device=DEVICE)
     step = integrate
     if compiled:
         step = torch.compile(integrate, dynamic=False)
-    att0 = torch.deg2rad(torch.full((n, 3), -30.0))
+    att0 = torch.deg2rad(torch.full((n, 3), -30.0, device=DEVICE))
 
     def run():
-        att, rates = att0, torch.zeros(n, 3)
+        att, rates = att0, zeros(n, 3)
         for _ in range(steps):
             att, rates = step(att, rates, throttle, c, p.dt, p.rate_limit)
 
@@ -98,9 +119,9 @@ def bench_raw(n: int, steps: int, repeats: int, compiled: bool = False):
     return rate(n, steps, time_runs(run, repeats)), first
 
 
-def bench_rollout(n: int, steps: int, repeats: int, sas: bool, residual: bool = False, **kwargs):
-    env = make_env(n, sas, **kwargs)
-    action = torch.zeros(n, 4) if sas or residual else torch.full((n, 4), 0.5)
+def bench_rollout(n: int, steps: int, repeats: int, sas: bool, fused: bool = False):
+    env = make_env(n, sas, fused)
+    action = zeros(n, 4) if sas else torch.full((n, 4), 0.5, device=DEVICE)
     policy = fixed_policy(action)
     return rate(
         n,
@@ -109,19 +130,21 @@ def bench_rollout(n: int, steps: int, repeats: int, sas: bool, residual: bool = 
     )
 
 
-def bench_collector(n: int, steps: int, repeats: int):
+def bench_collector(n: int, steps: int, repeats: int, fused: bool = False):
     """SAS env through torchrl.collectors.Collector (the training path), one batch per run."""
-    env = make_env(n, True)
+    env = make_env(n, True, fused)
     collector = Collector(
         env,
-        fixed_policy(torch.zeros(n, 4)),
+        fixed_policy(zeros(n, 4)),
         frames_per_batch=n * steps,
         total_frames=n * steps * (repeats + 1),
         split_trajs=False,
+        device=DEVICE,
         auto_register_policy_transforms=False,
     )
     seconds, t0 = [], time.perf_counter()
     for _ in collector:
+        sync()
         t1 = time.perf_counter()
         seconds.append(t1 - t0)
         t0 = t1
@@ -130,13 +153,13 @@ def bench_collector(n: int, steps: int, repeats: int):
 
 
 def bench_time_first_loop(n: int, steps: int, repeats: int):
-    """env.rollout's own loop (step_and_maybe_reset) but stacked time-first, SAS in the env.
+    """env.rollout's own loop (step_and_maybe_reset) on the fused SAS env, stacked time-first.
 
-    Run under the patches: the bare env with ``fast_env_step_with_sas``. ``torch.stack(.., 0)``
-    gives (T, N); ``.transpose(0, 1)`` is a free view when TorchRL's (N, T) layout is wanted.
+    ``torch.stack(.., 0)`` gives (T, N); ``.transpose(0, 1)`` is a free view when TorchRL's
+    (N, T) layout is wanted. The per-key copy along dim 1 of the (N, T) stack is the slow part.
     """
-    env = make_env(n, False)
-    policy = fixed_policy(torch.zeros(n, 4))
+    env = make_env(n, True, fused=True)
+    policy = fixed_policy(zeros(n, 4))
 
     def run():
         td, frames = env.reset(), []
@@ -145,71 +168,13 @@ def bench_time_first_loop(n: int, steps: int, repeats: int):
             frames.append(frame)
         return torch.stack(frames, 0)
 
-    with mock.patch.object(QuadrotorAttitudeEnv, "_step", fast_env_step_with_sas):
-        return rate(n, steps, time_runs(run, repeats))
+    return rate(n, steps, time_runs(run, repeats))
 
 
-# ---------------------------------------------------------------- proposed speed-ups
 # Microbenchmarks on this machine (4096 envs, one thread): an elementwise op costs about
 # 2-3 us, but a reduction over the last dim of width 3 or 4 (any, sum, norm, all) about
 # 20 us, torch.isfinite(x).all() 40 us, torch.cat along the last dim 15-50 us, fancy
-# indexing 40 us. The patches below avoid those where the library uses them per step.
-def fast_env_step_with_sas(self: QuadrotorAttitudeEnv, tensordict: TensorDictBase):
-    """The env's step with the param_iii SAS law applied inside the env (no transform)."""
-    k = self.__dict__.get("_bench_gain")
-    if k is None:
-        k = self.__dict__["_bench_gain"] = sas_matrix(get_preset("param_iii"))
-    error = tensordict.get(keys.ATTITUDE) - tensordict.get(keys.DESIRED_ATTITUDE)
-    applied = torch.cat((error, tensordict.get(keys.RATES)), -1) @ k
-    applied.add_(self.total_lift.reshape(-1, 1), alpha=0.25).add_(tensordict.get("action"))
-    return self.advance(tensordict, applied)  # the env clips to [0, 1]
-
-
-def sas_matrix(gains) -> torch.Tensor:
-    """Eqs. (16)-(17) without T folded into one (6, 4) matrix: k(s) = [e, w] K + T / 4."""
-    kp, kd = torch.tensor(gains.k_p), torch.tensor(gains.k_d)
-    mixer = torch.tensor(
-        [[0.0, -2.0, 0.0, 2.0], [-2.0, 0.0, 2.0, 0.0], [1.0, -1.0, 1.0, -1.0]]
-    )  # rows: tau_phi, tau_theta, tau_psi -> rotors 1..4 (Eq. 17)
-    return 0.25 * torch.cat((kp[:, None] * mixer, kd[:, None] * mixer))
-
-
-def fast_inv_call(self: StabilityAugmentationTransform, tensordict: TensorDictBase):
-    """SAS _inv_call with a cached (6, 4) gain matrix and in-place adds."""
-    k = self.__dict__.get("_bench_gain")
-    if k is None:
-        k = self.__dict__["_bench_gain"] = sas_matrix(self.gains)
-    lift = self.total_lift
-    lift = lift if isinstance(lift, float | int) else lift.reshape(-1, 1)
-    error = tensordict.get(keys.ATTITUDE) - tensordict.get(keys.DESIRED_ATTITUDE)
-    applied = torch.cat((error, tensordict.get(keys.RATES)), -1) @ k
-    applied.add_(lift, alpha=0.25).add_(tensordict.get("action")).clamp_(0.0, 1.0)  # Eq. 14
-    tensordict.set("action", applied)
-    return tensordict
-
-
-@contextlib.contextmanager
-def fast_path() -> Iterator[None]:
-    # the env-step patch of earlier runs is now the library's own step; only the SAS remains
-    with mock.patch.object(StabilityAugmentationTransform, "_inv_call", fast_inv_call):
-        yield
-
-
-def check_fast_path_matches(n: int = 64, steps: int = 50) -> float:
-    """Max |difference| of the SAS rollout with and without the patches."""
-    ref = make_env(n, True).rollout(
-        steps, fixed_policy(torch.zeros(n, 4)), break_when_any_done=False
-    )
-    with fast_path():
-        fast = make_env(n, True).rollout(
-            steps, fixed_policy(torch.zeros(n, 4)), break_when_any_done=False
-        )
-    return max(
-        float((ref[k] - fast[k]).abs().max())
-        for k in (("next", keys.ATTITUDE), ("next", keys.RATES), ("next", "reward"))
-    )
-
-
+# indexing 40 us. The library's step avoids those where it can.
 def sas_physics_step(att, rates, desired, residual, kmat, lift4, c, dt, rate_limit, limit, beta):
     """One SAS-wrapped env step in plain torch (Eqs. 3, 14-18; alpha = 1): no TensorDict."""
     error = att - desired
@@ -227,13 +192,15 @@ def bench_plain_loop(n: int, steps: int, repeats: int, compiled: bool = False):
     env = make_env(n, True)
     base = env.base_env
     td = env.reset()
-    kmat = sas_matrix(env.transform.gains)
+    kmat = pd_gain_matrix(env.transform.gains, DEVICE, torch.float32)
     lift4 = 0.25 * base.total_lift.reshape(-1, 1)
     c, p = base.coefficients, base.params
     step = torch.compile(sas_physics_step, dynamic=False) if compiled else sas_physics_step
-    residual = torch.zeros(n, 4)
-    bufs = {k: torch.empty(steps, n, d) for k, d in (("obs", 6), ("act", 4), ("rew", 1))}
-    done = torch.empty(steps, n, 1, dtype=torch.bool)
+    residual = zeros(n, 4)
+    bufs = {
+        k: torch.empty(steps, n, d, device=DEVICE) for k, d in (("obs", 6), ("act", 4), ("rew", 1))
+    }
+    done = torch.empty(steps, n, 1, dtype=torch.bool, device=DEVICE)
 
     def run():
         att, rates, desired = td[keys.ATTITUDE], td[keys.RATES], td[keys.DESIRED_ATTITUDE]
@@ -246,6 +213,7 @@ def bench_plain_loop(n: int, steps: int, repeats: int, compiled: bool = False):
 
     t0 = time.perf_counter()
     run()
+    sync()
     first = time.perf_counter() - t0
     return rate(n, steps, time_runs(run, repeats)), first
 
@@ -265,12 +233,12 @@ def per_call_ms(fn: Callable[[], object], reps: int = 100, repeats: int = 9) -> 
 def breakdown(n: int, steps: int) -> list[tuple[str, float]]:
     env = make_env(n, True)
     base = env.base_env
-    td = env.reset().set("action", torch.zeros(n, 4))
-    tdb = base.reset().set("action", torch.full((n, 4), 0.5))
+    td = env.reset().set("action", zeros(n, 4))
+    tdb = base.reset().set("action", torch.full((n, 4), 0.5, device=DEVICE))
     c, p = base.coefficients, base.params
     att, rates, thr = tdb[keys.ATTITUDE], tdb[keys.RATES], tdb["action"]
     stepped = env.step(td.clone(False))
-    policy = fixed_policy(torch.zeros(n, 4))
+    policy = fixed_policy(zeros(n, 4))
     frames, cur = [], td
     for _ in range(steps):
         out, cur = env.step_and_maybe_reset(policy(cur))
@@ -297,10 +265,6 @@ def breakdown(n: int, steps: int) -> list[tuple[str, float]]:
             per_call_ms(lambda: env.transform._inv_call(td.clone(False))),
         ),
         (
-            "  patched SAS _inv_call",
-            per_call_ms(lambda: fast_inv_call(env.transform, td.clone(False))),
-        ),
-        (
             "TransformedEnv.step (SAS inv + env.step)",
             per_call_ms(lambda: env.step(td.clone(False))),
         ),
@@ -322,24 +286,26 @@ def breakdown(n: int, steps: int) -> list[tuple[str, float]]:
             ),
         ),
     ]
-    with fast_path():
-        env_f = make_env(n, True)
-        td_f = env_f.reset().set("action", torch.zeros(n, 4))
-        rows.append(
-            ("patched TransformedEnv.step", per_call_ms(lambda: env_f.step(td_f.clone(False))))
+    env_f = make_env(n, True, fused=True)
+    td_f = env_f.reset().set("action", zeros(n, 4))
+    rows.append(
+        (
+            "fused SAS env.step (law inside _step)",
+            per_call_ms(lambda: env_f.step(td_f.clone(False))),
         )
-        rows.append(
-            (
-                "patched rollout per step",
-                once(lambda: env_f.rollout(steps, policy, break_when_any_done=False)),
-            )
+    )
+    rows.append(
+        (
+            "fused SAS rollout per step",
+            once(lambda: env_f.rollout(steps, policy, break_when_any_done=False)),
         )
+    )
     return rows
 
 
 def profile_by_package(n: int, steps: int) -> tuple[list[tuple[str, float]], list[str]]:
-    env = make_env(n, True)
-    policy = fixed_policy(torch.zeros(n, 4))
+    env = make_env(n, True, fused=True)
+    policy = fixed_policy(zeros(n, 4))
     env.rollout(5, policy, break_when_any_done=False)
     prof = cProfile.Profile()
     prof.enable()
@@ -389,6 +355,29 @@ def machine() -> dict[str, str]:
     }
 
 
+def goal_lines(results: dict[int, dict[str, tuple[float, float]]]) -> list[str]:
+    """The issue-8 goals at 4096 envs: SAS env >= 5 M env-steps/s and >= 0.5x plain loop."""
+    out = []
+    for n, r in results.items():
+        if n != 4096:
+            continue
+        plain = r["SAS math, plain loop"][0]
+        for col in (
+            "env + SAS (TransformedEnv)",
+            "env + SAS (fused)",
+            "env + SAS (fused), Collector",
+        ):
+            if col not in r:
+                continue
+            best = r[col][0]
+            out.append(
+                f"Goal at 4096 envs, {col}: {best / 1e6:.2f} M/s "
+                f"({'met' if best >= 5e6 else 'missed'} >= 5 M/s), {best / plain:.2f}x the plain "
+                f"loop ({'met' if best >= 0.5 * plain else 'missed'} >= 0.5x)."
+            )
+    return out
+
+
 def fmt(x: float) -> str:
     return f"{x / 1e6:.3f}" if x >= 1e5 else f"{x / 1e6:.4f}"
 
@@ -402,7 +391,7 @@ def main() -> None:
     ap.add_argument("--steps-scale", type=float, default=1.0, help="multiply the step counts")
     ap.add_argument("--threads", type=int, default=None, help="torch.set_num_threads")
     ap.add_argument("--compile", action="store_true", help="also torch.compile the dynamics step")
-    ap.add_argument("--fast", action="store_true", help="also run the monkeypatched speed-ups")
+    ap.add_argument("--device", default="cpu", help="cpu or cuda[:N]")
     ap.add_argument(
         "--breakdown", action="store_true", help="time the pieces of a SAS step at 4096"
     )
@@ -412,50 +401,41 @@ def main() -> None:
     args = ap.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
+    global DEVICE
+    DEVICE = torch.device(args.device)
+    if DEVICE.type == "cuda" and not torch.cuda.is_available():
+        raise SystemExit(f"--device {args.device}: CUDA is not available on this machine")
     info = machine()
-    cols = ["raw dynamics", "env", "env + SAS"]
+    cols = ["raw dynamics", "env", "env + SAS (TransformedEnv)", "env + SAS (fused)"]
     if args.collector:
-        cols.append("env + SAS, Collector")
+        cols += ["env + SAS (fused), Collector"]
     if args.compile:
         cols.insert(1, "raw, torch.compile")
-    if args.fast:
-        cols += [
-            "env (patched)",
-            "env + SAS (patched)",
-            "SAS inside env (patched)",
-            "same, time-first stack",
-            "SAS math, plain loop",
-        ]
-    if args.fast and args.compile:
+    cols += ["fused, time-first stack", "SAS math, plain loop"]
+    if args.compile:
         cols.append("SAS math, plain loop, compiled")
     results: dict[int, dict[str, tuple[float, float]]] = {}
     compile_s = None
     for n in args.sizes:
         steps = max(10, round(DEFAULT_STEPS.get(n, 300) * args.steps_scale))
         r: dict[str, tuple[float, float]] = {}
+        # interleaved per size: load drift on the shared machine hits every column alike
         r["raw dynamics"], _ = bench_raw(n, steps, args.repeats)
         if args.compile:
             r["raw, torch.compile"], first = bench_raw(n, steps, args.repeats, compiled=True)
             compile_s = first if compile_s is None else max(compile_s, first)
         r["env"] = bench_rollout(n, steps, args.repeats, sas=False)
-        r["env + SAS"] = bench_rollout(n, steps, args.repeats, sas=True)
+        r["env + SAS (TransformedEnv)"] = bench_rollout(n, steps, args.repeats, sas=True)
+        r["env + SAS (fused)"] = bench_rollout(n, steps, args.repeats, sas=True, fused=True)
         if args.collector:
-            r["env + SAS, Collector"] = bench_collector(n, steps, args.repeats)
-        if args.fast:
-            with fast_path():
-                r["env (patched)"] = bench_rollout(n, steps, args.repeats, sas=False)
-                r["env + SAS (patched)"] = bench_rollout(n, steps, args.repeats, sas=True)
-            with mock.patch.object(QuadrotorAttitudeEnv, "_step", fast_env_step_with_sas):
-                r["SAS inside env (patched)"] = bench_rollout(
-                    n, steps, args.repeats, sas=False, residual=True
-                )
-            r["same, time-first stack"] = bench_time_first_loop(n, steps, args.repeats)
-            r["SAS math, plain loop"], _ = bench_plain_loop(n, steps, args.repeats)
-            if args.compile:
-                r["SAS math, plain loop, compiled"], first = bench_plain_loop(
-                    n, steps, args.repeats, compiled=True
-                )
-                compile_s = max(compile_s or 0.0, first)
+            r["env + SAS (fused), Collector"] = bench_collector(n, steps, args.repeats, fused=True)
+        r["fused, time-first stack"] = bench_time_first_loop(n, steps, args.repeats)
+        r["SAS math, plain loop"], _ = bench_plain_loop(n, steps, args.repeats)
+        if args.compile:
+            r["SAS math, plain loop, compiled"], first = bench_plain_loop(
+                n, steps, args.repeats, compiled=True
+            )
+            compile_s = max(compile_s or 0.0, first)
         results[n] = r
         print(
             f"{n:>6} envs x {steps} steps: " + ", ".join(f"{k} {fmt(v[0])}" for k, v in r.items())
@@ -466,11 +446,10 @@ def main() -> None:
         f"{args.repeats} runs (median in brackets). Fixed action, "
         "`env.rollout(n_steps, policy, break_when_any_done=False)` for the env columns; "
         "`quadrl.dynamics.integrate` in a Python loop for the raw column; the Collector "
-        'column gathers `frames_per_batch = envs x steps` per batch; "patched" columns run '
-        "`fast_inv_call` of this script in place of the library's SAS `_inv_call`; "
-        '"SAS inside env" applies the SAS law in the patched `_step` of the bare env (no '
-        '`TransformedEnv`); "time-first stack" is that env in `rollout`\'s own loop with the '
-        "result stacked (T, N) instead of (N, T); "
+        'column gathers `frames_per_batch = envs x steps` per batch; "fused" is the SAS law '
+        "inside the env step (`QuadrotorAttitudeEnv.fuse_sas`, the training default, the same "
+        'numbers as the transform); "time-first stack" is the fused env in `rollout`\'s own '
+        "loop with the result stacked (T, N) instead of (N, T); "
         '"plain loop" is the SAS env\'s arithmetic without TensorDict or TorchRL.',
         "",
         "| envs | " + " | ".join(cols) + " |",
@@ -482,10 +461,7 @@ def main() -> None:
     lines += ["", "Machine: " + "; ".join(f"{k} {v}" for k, v in info.items()) + "."]
     if compile_s is not None:
         lines.append(f"First `torch.compile` call (compilation included): up to {compile_s:.1f} s.")
-    if args.fast:
-        lines.append(
-            f"Patched rollouts match the library's to {check_fast_path_matches():.1e} (max abs)."
-        )
+    lines += ["", *goal_lines(results)]
     cmd = " ".join(["python scripts/bench_env.py", *sys.argv[1:]])
     lines += ["", f"Command: `{cmd}`"]
     if args.breakdown:

@@ -101,7 +101,7 @@ class Evaluator:
         self.env = make_env(
             cfg.env,
             cfg.sas if sas_cfg is None else sas_cfg,
-            "cpu",
+            cfg.device,  # the run's device: the actor is evaluated where it trains
             seed=0,
             num_envs=len(starts),
             track_returns=False,

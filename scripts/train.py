@@ -25,7 +25,8 @@ def main(cfg: DictConfig) -> None:
     hc = HydraConfig.get()
     run_dir = Path(hc.runtime.output_dir)
     multirun = hc.mode == RunMode.MULTIRUN
-    if multirun and "Joblib" in str(hc.launcher.get("_target_", "")) and cfg.torch_threads is None:
+    joblib = multirun and "Joblib" in str(hc.launcher.get("_target_", ""))
+    if joblib and cfg.torch_threads in (None, 0):
         with open_dict(cfg):
             cfg.torch_threads = 1  # parallel jobs share the cores: one thread each
     try:

@@ -99,6 +99,42 @@ def _gain_tensors(
     )
 
 
+@functools.lru_cache(maxsize=64)
+def pd_gain_matrix(gains: PDGains, device: torch.device, dtype: torch.dtype) -> Tensor:
+    """Eqs. (16)-(17) without the lift folded into one ``(6, 4)`` matrix ``K``.
+
+    ``k(s) = [e, rates] @ K + T / 4``: row ``j`` is :func:`mix` (with ``T = 0``) of
+    :func:`pd_torque` of the ``j``-th unit vector of ``[e, rates]``, built in float64 and
+    rounded once to ``dtype``. One ``cat``, one matmul and one add per step instead of the
+    gain products, the mixer's twelve ops and its ``stack``. Cached per (gains, device, dtype).
+    """
+    eye = torch.eye(6, dtype=torch.float64)
+    k = mix(pd_torque(eye[:, :3], eye[:, 3:], gains), 0.0)
+    return k.to(device=device, dtype=dtype)
+
+
 def pd_throttle(error: Tensor, rates: Tensor, gains: PDGains, total_lift: ParamValue) -> Tensor:
-    """``k(s)`` of Eqs. (16)-(17): unclipped rotor throttles ``(*B, 4)``."""
-    return mix(pd_torque(error, rates, gains), total_lift)
+    """``k(s)`` of Eqs. (16)-(17): unclipped rotor throttles ``(*B, 4)``.
+
+    Args:
+        error: ``(*B, 3)`` attitude minus desired attitude (rad).
+        rates: ``(*B, 3)`` angular rates (rad/s).
+        gains: the PD gains.
+        total_lift: T of Eq. (17): a float, or a per-env ``(N,)`` / ``(N, 1)`` tensor with N
+            the first batch dimension (a step ``(N, 3)`` or a rollout ``(N, T, 3)``).
+    """
+    out = torch.cat((error, rates), dim=-1) @ pd_gain_matrix(gains, error.device, error.dtype)
+    lift = total_lift
+    if isinstance(lift, Tensor):
+        lift = lift.to(out)
+        if lift.ndim >= 1:
+            lift = lift.reshape(lift.shape[0], *([1] * (out.ndim - 1)))
+    return out.add_(lift, alpha=0.25)  # + T / 4 on every rotor (Eq. 17)
+
+
+def sas_throttle(
+    error: Tensor, rates: Tensor, residual: Tensor, gains: PDGains, total_lift: ParamValue
+) -> Tensor:
+    """Eq. (14): the applied throttle ``clip(k(s) + a', 0, 1)`` for the residual ``a'``
+    ``(*B, 4)``. The SAS transform and the env's fused SAS step both call this."""
+    return pd_throttle(error, rates, gains, total_lift).add_(residual).clamp_(0.0, 1.0)

@@ -11,6 +11,7 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from quadrl import keys
+from quadrl.controllers.laws import PDGains, sas_throttle
 from quadrl.dynamics import DynamicsCoefficients, QuadrotorParams, integrate
 
 AngleSpec = float | Sequence[float] | Sequence[Sequence[float]] | torch.Tensor
@@ -52,8 +53,9 @@ class QuadrotorAttitudeEnv(EnvBase):
             (overrides ``desired_attitude_deg``).
         randomize: ``{field: (low, high)}``: per-env uniform draw of physical parameters at
             each reset of that env, e.g. ``{"arm_length": (0.2, 0.6)}``.
-        validate_actions: check shape and finiteness of every action (one host sync per step
-            on CUDA).
+        validate_actions: check shape and finiteness of every action (on CUDA the finiteness
+            is recorded on the device and raised by :meth:`check_actions`: no host sync per
+            step).
         seed: seed of the env's own generator.
         dtype: floating dtype of the state.
     """
@@ -159,6 +161,9 @@ class QuadrotorAttitudeEnv(EnvBase):
         self._generator = torch.Generator(device=self.device)
         self._set_seed(seed)
         self._make_specs()
+        self._sas_gains: PDGains | None = None
+        self._sas_lift: float | None = None
+        self._nonfinite: torch.Tensor | None = None
 
     # ------------------------------------------------------------------ setup helpers
     def _per_env(self, value: float | torch.Tensor) -> torch.Tensor:
@@ -291,17 +296,63 @@ class QuadrotorAttitudeEnv(EnvBase):
             keys.ARM_LENGTH: self.arm_length.unsqueeze(-1),
         }
 
+    def fuse_sas(self, transform) -> None:
+        """Apply a :class:`~quadrl.transforms.StabilityAugmentationTransform`'s law inside
+        this env's step instead of wrapping the env in ``TransformedEnv(env, transform)``.
+
+        The env then takes the agent's residual as its action (the transform's action
+        spec) and applies ``clip(k(s) + a', 0, 1)`` (Eq. 14) through the same
+        :func:`~quadrl.controllers.laws.sas_throttle` the transform calls, so every number
+        is the transform path's (tested); what goes is ``TransformedEnv``'s per-step work
+        around it (a shallow copy, the ``Compose`` dispatch, a pass over ``"next"``).
+
+        Args:
+            transform: the SAS transform to absorb (its gains, residual limit and explicit
+                ``total_lift`` if any; otherwise this env's per-env lift, as the transform
+                would take from its parent).
+        """
+        from quadrl.transforms import StabilityAugmentationTransform
+
+        if not isinstance(transform, StabilityAugmentationTransform):
+            raise TypeError(
+                f"fuse_sas needs a StabilityAugmentationTransform, got {type(transform).__name__}"
+            )
+        if self._sas_gains is not None:
+            raise RuntimeError("this env already applies a fused SAS law")
+        self.action_spec = transform.transform_action_spec(self.action_spec.clone())
+        self._sas_gains = transform.gains
+        self._sas_lift = transform._total_lift
+
+    @property
+    def fused_sas(self) -> PDGains | None:
+        """The gains of the SAS law applied inside the step (:meth:`fuse_sas`), or None."""
+        return self._sas_gains
+
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        return self.advance(tensordict, tensordict.get("action"))
+        action = tensordict.get("action")
+        if self._sas_gains is not None:
+            if action.shape != (self.num_envs, 4):  # a (N, 1) residual must not broadcast
+                raise ValueError(
+                    f"residual action must have shape {(self.num_envs, 4)}, "
+                    f"got {tuple(action.shape)}"
+                )
+            error = tensordict.get(keys.ATTITUDE) - tensordict.get(keys.DESIRED_ATTITUDE)
+            lift = self.total_lift if self._sas_lift is None else self._sas_lift
+            action = sas_throttle(error, tensordict.get(keys.RATES), action, self._sas_gains, lift)
+        return self.advance(tensordict, action)
 
     def advance(self, tensordict: TensorDictBase, action: torch.Tensor) -> TensorDictBase:
         """One control step from the state in ``tensordict`` under the throttle ``action``
         ``(N, 4)``: the output of :meth:`_step` (checked, saturated, integrated, rewarded)."""
-        # one reduction (NaN and inf survive a sum); the slow path names the bad envs
-        if self.validate_actions and (
-            action.shape != (self.num_envs, 4) or not bool(torch.isfinite(action.sum()))
-        ):
-            self._check_action(action)
+        if self.validate_actions:
+            if action.shape != (self.num_envs, 4):
+                self._check_action(action)
+            finite = torch.isfinite(action.sum())  # one reduction: NaN and inf survive a sum
+            if self.device.type == "cpu":
+                if not bool(finite):
+                    self._check_action(action)  # the slow path names the bad envs
+            else:  # no host sync per step on CUDA: flagged here, raised by check_actions()
+                self._nonfinite = ~finite if self._nonfinite is None else self._nonfinite | ~finite
         throttle = action.clamp(0.0, 1.0)  # actuator saturation
         p = self.params
         attitude, rates = integrate(
@@ -356,6 +407,17 @@ class QuadrotorAttitudeEnv(EnvBase):
         if not bool(torch.isfinite(action).all()):
             bad = (~torch.isfinite(action)).any(-1).nonzero().flatten().tolist()
             raise ValueError(f"action contains NaN or inf (env indices {bad[:10]})")
+
+    def check_actions(self) -> None:
+        """Raise if a NaN or infinite action reached the env since the last call.
+
+        On CPU every step checks its action (one reduction); on CUDA that check would be a
+        host sync per step, so the steps only record it on the device and this call (the
+        training loop makes it once per iteration) raises.
+        """
+        flag, self._nonfinite = self._nonfinite, None
+        if flag is not None and bool(flag):
+            raise ValueError("an action contained NaN or inf since the last check_actions()")
 
     def termination_penalty_per_step(self) -> float:
         """Worst in-envelope step reward magnitude used by the automatic penalty."""

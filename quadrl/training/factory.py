@@ -79,15 +79,19 @@ def make_env(
     track_returns: bool = True,
     **kwargs: Any,
 ) -> TransformedEnv:
-    """Training/evaluation env: the bare env, the SAS transform if enabled, and a
+    """Training/evaluation env: the bare env, the SAS transform if enabled (fused into the
+    env step when ``sas_cfg.fused``: the same numbers, less per-step work), and a
     ``RewardSum`` that writes ``"episode_reward"``."""
+    base = make_base_env(env_cfg, device, seed, **kwargs)
     transforms = []
     sas = make_sas(sas_cfg)
-    if sas is not None:
+    if sas is not None and sas_cfg.fused:
+        base.fuse_sas(sas)
+    elif sas is not None:
         transforms.append(sas)
     if track_returns:
         transforms.append(RewardSum())
-    return TransformedEnv(make_base_env(env_cfg, device, seed, **kwargs), Compose(*transforms))
+    return TransformedEnv(base, Compose(*transforms))
 
 
 def make_loss(algo: AlgoConfig, actor, critic) -> LossModule:

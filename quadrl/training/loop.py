@@ -31,6 +31,7 @@ from quadrl.objectives import ON_POLICY
 from quadrl.training.checkpoint import CHECKPOINT_NAME, load_checkpoint, save_checkpoint
 from quadrl.training.factory import make_env, make_loss, model_kwargs
 from quadrl.training.logger import RunLogger, route_torchrl_logging, truncate_csv
+from quadrl.training.threads import AUTO, apply_threads
 
 log = logging.getLogger(__name__)
 
@@ -75,8 +76,7 @@ def train(
     run_dir = Path(run_dir)
     device = resolve_device(cfg.device)
     route_torchrl_logging()
-    if cfg.torch_threads is not None:
-        torch.set_num_threads(cfg.torch_threads)
+    apply_threads(cfg.torch_threads)
     torch.manual_seed(cfg.seed)
 
     payload = load_checkpoint(cfg.resume, map_location=device) if cfg.resume else None
@@ -110,9 +110,13 @@ def train(
             f"resume={cfg.resume!r} is invalid: that run already finished its {n_iters} iterations"
         )
 
+    # compile: the loss (AOTAutograd compiles its backward with it) and, through the
+    # Collector's own option, the policy; measured slower on CPU (docs/benchmarks.md)
+    loss_fn = torch.compile(loss_module) if cfg.compile else loss_module
     collector = Collector(
         env,
         collection_policy(actor),
+        compile_policy=True if cfg.compile else None,
         frames_per_batch=fpb,
         total_frames=(n_iters - iteration) * fpb,
         split_trajs=False,
@@ -160,10 +164,13 @@ def train(
     try:
         for batch in collector:
             t_update = time.perf_counter()
+            if cfg.torch_threads == AUTO:  # others may have started (or stopped) meanwhile
+                apply_threads(AUTO)
+            env.base_env.check_actions()  # on CUDA the per-step check is deferred to here
             if cfg.optim.anneal_lr:
                 for group in optim.param_groups:
                     group["lr"] = cfg.optim.lr * (1.0 - iteration / n_iters)
-            stats = _update(cfg, batch, advantage, loss_module, optim, replay, reuse)
+            stats = _update(cfg, batch, advantage, loss_module, optim, replay, reuse, loss_fn)
             iteration += 1
             frames += batch.numel()
             stats["episodes"] = float(episodes.add(batch))
@@ -227,9 +234,12 @@ _LOSS_KEYS = (
 
 
 def _update(
-    cfg: TrainConfig, batch, advantage, loss_module, optim, replay, reuse=None
+    cfg: TrainConfig, batch, advantage, loss_module, optim, replay, reuse=None, loss_fn=None
 ) -> dict[str, float]:
     """One iteration's PPO/DWC update on a collected ``(N, T)`` batch.
+
+    ``loss_fn`` computes the loss terms of a minibatch (default ``loss_module``; the
+    ``torch.compile`` d module with ``compile: true``).
 
     With DISC's batch reuse (``reuse`` a :class:`BatchReuseBuffer`), the minibatches are
     drawn from this batch plus the recent batches still close to the current policy, with
@@ -264,7 +274,7 @@ def _update(
     for _ in range(cfg.algo.num_epochs):
         for _ in range(minibatches):
             index, _info = sampler.sample(storage, size)
-            out = loss_module(storage.get(index))
+            out = (loss_fn or loss_module)(storage.get(index))
             loss = sum(v for k, v in out.items() if k.startswith("loss_"))
             optim.zero_grad(set_to_none=True)
             loss.backward()

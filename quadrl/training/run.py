@@ -22,6 +22,7 @@ RESUME_OVERRIDABLE = (
     "progress",
     "device",
     "torch_threads",
+    "compile",
     "collector.total_frames",
     "eval.enabled",
     "eval.plot",

@@ -7,7 +7,7 @@ from torchrl.data import Bounded, Composite, TensorSpec
 from torchrl.envs.transforms import Transform
 
 from quadrl import keys
-from quadrl.controllers.laws import PDGains, get_preset, pd_throttle
+from quadrl.controllers.laws import PDGains, get_preset, pd_throttle, sas_throttle
 
 
 class StabilityAugmentationTransform(Transform):
@@ -70,7 +70,10 @@ class StabilityAugmentationTransform(Transform):
             raise ValueError(
                 f"residual action must have shape {expected}, got {tuple(residual.shape)}"
             )
-        applied = (self.augment(tensordict) + residual).clamp(0.0, 1.0)  # Eq. 14
+        error = tensordict.get(keys.ATTITUDE) - tensordict.get(keys.DESIRED_ATTITUDE)
+        applied = sas_throttle(  # Eq. 14
+            error, tensordict.get(keys.RATES), residual, self.gains, self.total_lift
+        )
         tensordict.set("action", applied)
         return tensordict
 

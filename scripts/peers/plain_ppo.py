@@ -22,6 +22,7 @@ from torch import Tensor, nn
 
 from peers.vec_env import BatchedAttitudeEnv
 from quadrl.config import TrainConfig
+from quadrl.training.threads import apply_threads
 
 
 def mlp(out_dim: int, out_gain: float, hidden: int = 64, obs_dim: int = 6) -> nn.Sequential:
@@ -66,8 +67,7 @@ def train(
     if cfg.sas.enabled or cfg.algo.loss != "clip":
         raise ValueError("the plain-torch peer implements only plain PPO without SAS")
     torch.manual_seed(cfg.seed)
-    if cfg.torch_threads is not None:
-        torch.set_num_threads(cfg.torch_threads)
+    apply_threads(cfg.torch_threads)
     a, n_envs = cfg.algo, cfg.env.num_envs
     n_steps = cfg.collector.frames_per_batch // n_envs  # rollout length per env
     batch = n_envs * n_steps
