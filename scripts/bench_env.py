@@ -47,7 +47,7 @@ from quadrl.envs import QuadrotorAttitudeEnv
 from quadrl.transforms import StabilityAugmentationTransform
 
 SECTION = "## Environment throughput"
-DEFAULT_STEPS = {1: 2000, 256: 1000, 4096: 300, 65536: 40}
+DEFAULT_STEPS = {1: 2000, 64: 1000, 256: 1000, 4096: 300, 16384: 200, 65536: 40, 262144: 40}
 
 
 # ---------------------------------------------------------------- timing helpers

@@ -80,7 +80,9 @@ def run_env_bench(device: str, sizes: list[int], repeats: int, scale: float, tim
     return out[start:].strip() if start >= 0 else out.strip()
 
 
-def run_threshold(device: str, variant: str, seed: int, cap: int, extra: list[str]) -> dict:
+def run_threshold(
+    device: str, variant: str, seed: int, cap: int, extra: list[str], every: int
+) -> dict:
     sys.path.insert(0, str(SCRIPTS))
     import bench_train as bt
 
@@ -96,7 +98,7 @@ def run_threshold(device: str, variant: str, seed: int, cap: int, extra: list[st
     else:
         passes = bt.base_pass
     ov = [f"algo={variant}", f"device={device}", "torch_threads=1", *extra]
-    return bt.run_quadrl(ov, seed, cap=cap, every=1, passes=passes)
+    return bt.run_quadrl(ov, seed, cap=cap, every=every, passes=passes)
 
 
 def main() -> None:
@@ -157,7 +159,9 @@ def main() -> None:
                 rows.append(f"| {variant} | {seed} | skipped (budget spent) | | | |")
                 continue
             with tempfile.TemporaryDirectory():
-                r = run_threshold(args.device, variant, seed, cap, extra)
+                # the SAS run needs millions of frames: evaluate less often (budget)
+                every = 1 if small or variant == "ppo" else 4
+                r = run_threshold(args.device, variant, seed, cap, extra, every)
             hit = r["hit"]
             wall = f"{hit['wall_s']:.1f}" if hit else "-"
             frames = f"{hit['frames'] / 1e6:.2f}" if hit else f"miss at {r['frames'] / 1e6:.2f}"
@@ -168,8 +172,9 @@ def main() -> None:
             print(rows[-1], flush=True)
     lines += [
         f"Time to the threshold of `scripts/bench_train.py` on {args.device} (cap "
-        f"{cap / 1e6:g} M frames{', ' + ' '.join(extra) if extra else ''}; evaluation "
-        "excluded from the wall-clock):",
+        f"{cap / 1e6:g} M frames{', ' + ' '.join(extra) if extra else ''}; evaluated every "
+        f"{'iteration' if small else 'iteration (ppo) / 4 iterations (ppo_dwc_pd)'}, "
+        "evaluation excluded from the wall-clock):",
         "",
         *rows,
         "",
