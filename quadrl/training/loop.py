@@ -274,7 +274,7 @@ def _update(
     for _ in range(cfg.algo.num_epochs):
         for _ in range(minibatches):
             index, _info = sampler.sample(storage, size)
-            out = (loss_fn or loss_module)(storage.get(index))
+            out = (loss_module if loss_fn is None else loss_fn)(storage.get(index))
             loss = sum(v for k, v in out.items() if k.startswith("loss_"))
             optim.zero_grad(set_to_none=True)
             loss.backward()
