@@ -260,6 +260,7 @@ def throughput(overrides: list[str], iters: int, warmup: int = 2) -> dict[str, f
 
     with tempfile.TemporaryDirectory() as run_dir:
         loop.train(cfg, run_dir, container, callback=record)
+    used = torch.get_num_threads()  # what torch_threads=0 (auto) chose last
     fpb = cfg.collector.frames_per_batch
     steady = marks[warmup:]
     collect = [fpb / (enter - prev_exit - upd) for enter, prev_exit, upd in steady]
@@ -269,6 +270,7 @@ def throughput(overrides: list[str], iters: int, warmup: int = 2) -> dict[str, f
         "collect": statistics.median(collect),
         "update": statistics.median(update),
         "e2e": statistics.median(e2e),
+        "threads": float(used),
     }
 
 
@@ -462,6 +464,14 @@ def main() -> None:
     ap.add_argument("--no-throughput", action="store_true")
     ap.add_argument("--repeats", type=int, default=3, help="throughput repeats")
     ap.add_argument(
+        "--tput-variants", nargs="+", default=list(VARIANTS), choices=VARIANTS,
+        help="variants of the throughput table",
+    )  # fmt: skip
+    ap.add_argument(
+        "--tput-threads", type=int, nargs="+", default=[1, 2],
+        help="torch_threads of the throughput table (0 = the auto default)",
+    )  # fmt: skip
+    ap.add_argument(
         "--sas-seeds",
         type=int,
         default=None,
@@ -485,9 +495,10 @@ def main() -> None:
 
     if not args.no_throughput:
         reps = 1 if args.quick else args.repeats
-        configs = [(v, n) for v in (["ppo"] if args.quick else VARIANTS) for n in (1, 2)]
+        tv = ["ppo"] if args.quick else args.tput_variants
+        configs = [(v, n) for v in tv for n in args.tput_threads]
         if args.peers:
-            configs += [(PLAIN, 1), (PLAIN, 2)]
+            configs += [(PLAIN, n) for n in args.tput_threads if n > 0]
         tput: dict[tuple[str, int], list[dict[str, float]]] = defaultdict(list)
         for _ in range(reps):  # round-robin: load drift hits every row alike
             for name, n in configs:
@@ -511,7 +522,9 @@ def main() -> None:
             for key in ("collect", "update", "e2e"):
                 vals = [t[key] for t in ts]
                 cells.append(f"{statistics.median(vals) / 1e3:.0f} k ({max(vals) / 1e3:.0f} k)")
-            lines.append(f"| {name} | {n} | " + " | ".join(cells) + " |")
+            used = sorted({int(t.get("threads", n)) for t in ts})
+            shown = f"auto (= {'/'.join(map(str, used))})" if n == 0 else str(n)
+            lines.append(f"| {name} | {shown} | " + " | ".join(cells) + " |")
         lines.append("")
 
     cfg0, _ = compose_cfg(["algo=ppo", *threads])
