@@ -26,6 +26,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from quadrl.config import TrainConfig
 from quadrl.gym.sb3 import sb3_vec_env
+from quadrl.training.threads import apply_threads
 
 
 class _IterationCallback(BaseCallback):
@@ -66,8 +67,7 @@ def train(
     after every update, True stops. Returns frames and wall time."""
     if cfg.sas.enabled or cfg.algo.loss != "clip":
         raise ValueError("the SB3 peer implements only plain PPO without SAS")
-    if cfg.torch_threads is not None:
-        torch.set_num_threads(cfg.torch_threads)
+    apply_threads(cfg.torch_threads)  # 0 = auto, as in quadrl
     a, fpb = cfg.algo, cfg.collector.frames_per_batch
     lr = cfg.optim.lr
     model = PPO(
