@@ -28,6 +28,8 @@ logger = logging.getLogger(__name__)
 
 END_OF_TRAINING_SCENARIOS = ("tracking", "worst_case")
 BASELINE_PRESET = "param_iii"
+MAX_BAR_CONDITIONS = 24
+"""At most this many (start, arm length) conditions get a ``mae_bars.png``."""
 
 
 def build_controller(cfg: EvalAppConfig) -> tuple[EvalController, EnvConfig]:
@@ -87,7 +89,12 @@ def write_outputs(result: EvalResult, out_dir: str | Path, plot: bool = True) ->
             paths["robustness_map"] = plotting.plot_robustness_map(
                 [paths["summary"]], out / "robustness_map.png"
             )
-        paths["mae_bars"] = plotting.plot_mae_bars([paths["summary"]], out / "mae_bars.png")
+        if (
+            len(set(map(tuple, result.trajectories.initial_attitude_deg.tolist())))
+            * len(set(result.trajectories.arm_length.tolist()))
+            <= MAX_BAR_CONDITIONS
+        ):  # beyond that the robustness map says it better
+            paths["mae_bars"] = plotting.plot_mae_bars([paths["summary"]], out / "mae_bars.png")
     return paths
 
 

@@ -30,7 +30,25 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("kind", choices=("responses", "mae", "arm", "map", "training"))
     parser.add_argument("paths", nargs="+", type=Path)
     parser.add_argument("-o", "--out", type=Path, required=True, help="PNG file to write")
-    parser.add_argument("--group", type=int, default=50, help="training: block size")
+    parser.add_argument(
+        "--group",
+        type=int,
+        default=1,
+        help="training: means of blocks of this many log points (default 1: every point; "
+        "the paper: 50)",
+    )
+    parser.add_argument(
+        "--smooth",
+        type=int,
+        default=1,
+        help="training: trailing mean over this many points (default 1: none)",
+    )
+    parser.add_argument(
+        "--inset",
+        choices=("auto", "on", "off"),
+        default="auto",
+        help="responses: zoomed inset of the transient (auto: when it is short)",
+    )
     parser.add_argument(
         "--metrics",
         nargs="+",
@@ -40,7 +58,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         if args.kind == "responses":
-            out = plotting.plot_attitude_responses(args.paths, args.out)
+            inset = {"auto": None, "on": True, "off": False}[args.inset]
+            out = plotting.plot_attitude_responses(args.paths, args.out, inset=inset)
         elif args.kind == "mae":
             out = plotting.plot_mae_bars(args.paths, args.out)
         elif args.kind == "arm":
@@ -49,7 +68,9 @@ def main(argv: list[str] | None = None) -> int:
             out = plotting.plot_robustness_map(args.paths, args.out)
         else:
             runs = plotting.group_runs_by_variant(args.paths)
-            out = plotting.plot_training_curves(runs, args.out, args.metrics, args.group)
+            out = plotting.plot_training_curves(
+                runs, args.out, args.metrics, args.group, smooth=args.smooth
+            )
     except (FileNotFoundError, ValueError, KeyError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

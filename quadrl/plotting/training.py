@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
 from quadrl.plotting._common import colour_map, new_figure, save
@@ -74,6 +75,21 @@ def block_mean(
     return np.bincount(idx, steps) / count, np.bincount(idx, values) / count
 
 
+def trailing_mean(values: NDArray[np.float64], window: int) -> NDArray[np.float64]:
+    """Trailing moving average over ``window`` points (fewer at the start); ``window=1``
+    leaves the data as is.
+
+    Returns:
+        ``(n,)``.
+    """
+    if window < 1:
+        raise ValueError(f"smoothing window must be >= 1, got {window!r}")
+    c = np.concatenate(([0.0], np.cumsum(values)))
+    i = np.arange(1, len(values) + 1)
+    lo = np.maximum(0, i - window)
+    return (c[i] - c[lo]) / (i - lo)
+
+
 @dataclass(frozen=True)
 class Curve:
     """One variant's curve: ``mean``/``std`` over ``n_seeds`` runs at ``steps`` (frames)."""
@@ -84,14 +100,18 @@ class Curve:
     n_seeds: int
 
 
-def seed_average(run_dirs: Sequence[str | Path], name: str, group: int = 50) -> Curve:
-    """Mean and sample std across runs of one scalar, in blocks of ``group`` points.
+def seed_average(
+    run_dirs: Sequence[str | Path], name: str, group: int = 1, smooth: int = 1
+) -> Curve:
+    """Mean and sample std across runs of one scalar, optionally in blocks of ``group``
+    points and smoothed by a trailing mean over ``smooth`` points.
 
     Runs are first put on a common step grid: the union of their logged steps inside the
     range that every run covers, each run linearly interpolated onto it (exact for runs of
     one config that log at the same steps; needed for scalars such as ``return_mean`` that
-    are logged only when episodes end). Then :func:`block_mean` of the grid, then the
-    statistics across runs. The std of a single run is 0.
+    are logged only when episodes end). Then :func:`block_mean` of the grid and
+    :func:`trailing_mean` of each run, then the statistics across runs. The std of a single
+    run is 0.
     """
     series = [read_scalars(d, name) for d in run_dirs]
     if not series:
@@ -104,7 +124,12 @@ def seed_average(run_dirs: Sequence[str | Path], name: str, group: int = 50) -> 
     if lo > hi:
         raise ValueError(f"the runs' {name!r} logs do not overlap in steps: {lo} > {hi}")
     grid = np.unique(np.concatenate([x[(x >= lo) & (x <= hi)] for x, _ in series]))
-    ys = np.stack([block_mean(grid, np.interp(grid, x, y), group)[1] for x, y in series])
+    ys = np.stack(
+        [
+            trailing_mean(block_mean(grid, np.interp(grid, x, y), group)[1], smooth)
+            for x, y in series
+        ]
+    )
     steps = block_mean(grid, grid, group)[0]
     std = ys.std(axis=0, ddof=1) if len(ys) > 1 else np.zeros_like(steps)
     return Curve(steps, ys.mean(axis=0), std, len(ys))
@@ -144,22 +169,34 @@ def plot_training_curves(
     runs: Mapping[str, Sequence[str | Path]],
     out: str | Path,
     metrics: Sequence[str] = ("loss_critic", "return_mean"),
-    group: int = 50,
+    group: int = 1,
     title: str | None = None,
+    smooth: int = 1,
 ) -> Path:
+    """:func:`training_figure` saved to the PNG ``out``; returns ``out``."""
+    return save(training_figure(runs, metrics, group, title, smooth), out)
+
+
+def training_figure(
+    runs: Mapping[str, Sequence[str | Path]],
+    metrics: Sequence[str] = ("loss_critic", "return_mean"),
+    group: int = 1,
+    title: str | None = None,
+    smooth: int = 1,
+) -> Figure:
     """Mean +- std over seeds of training scalars against collected frames, one panel per
     metric and one line per variant (Figs. 6/7: ``loss_critic`` = the paper's value loss,
     ``return_mean`` = its accumulated reward).
 
+    By default every logged point is drawn (markers on curves of up to 30 points, so that a
+    short run still shows its points); ``smooth`` and ``group`` are optional.
+
     Args:
         runs: run dirs by variant name (see :func:`group_runs_by_variant`).
-        out: PNG path.
         metrics: scalar names.
-        group: block size of :func:`block_mean` (the paper: 50).
-        title: figure title.
-
-    Returns:
-        ``out``.
+        group: block size of :func:`block_mean` (1: every logged point; the paper: 50).
+        title: figure title (the smoothing is always stated under it).
+        smooth: window of :func:`trailing_mean` in points (1: none).
     """
     if not runs:
         raise ValueError("plot_training_curves needs at least one variant")
@@ -168,13 +205,20 @@ def plot_training_curves(
     axes = np.atleast_1d(fig.subplots(1, len(metrics), squeeze=False)[0])
     for ax, name in zip(axes, metrics, strict=True):
         for variant, dirs in runs.items():
-            c = seed_average(dirs, name, group)
+            c = seed_average(dirs, name, group, smooth)
             col = colours[variant]
-            ax.plot(c.steps, c.mean, color=col, label=f"{variant} (n={c.n_seeds})")
+            marker = "o" if len(c.steps) <= 30 else None
+            ax.plot(
+                c.steps, c.mean, color=col, marker=marker, ms=3, label=f"{variant} (n={c.n_seeds})"
+            )
             ax.fill_between(c.steps, c.mean - c.std, c.mean + c.std, color=col, alpha=0.2)
         ax.set_xlabel("collected frames")
         ax.set_ylabel(METRIC_LABELS.get(name, name))
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    fig.suptitle(title or f"mean +- std over seeds, blocks of {group} log points")
-    return save(fig, out)
+    how = ["every logged point" if group == 1 else f"means of blocks of {group} log points"]
+    if smooth > 1:
+        how.append(f"trailing mean over {smooth} points")
+    note = f"line: mean over seeds, band: +-1 std; {', '.join(how)}"
+    fig.suptitle(f"{title}\n{note}" if title else note)
+    return fig

@@ -31,8 +31,7 @@ def _training(data: StudyData, variants: tuple[str, ...], out: Path, title: str)
     runs = {DISPLAY[v]: [r.path for r in data.runs[v]] for v in variants if v in data.runs}
     if not runs:
         raise ValueError(f"no finished runs of {variants}")
-    group = max(1, data.spec.iterations // 40)
-    return plotting.plot_training_curves(runs, out, ("return_mean", "loss_critic"), group, title)
+    return plotting.plot_training_curves(runs, out, ("return_mean", "loss_critic"), 1, title)
 
 
 def _result_dirs(data: StudyData, label: str, scenario: str, seeds: str = "all") -> list[Path]:
