@@ -6,13 +6,14 @@ defaults:
   - sas: none
   - algo: ppo_dwc_pd      # ppo_pd / ppo_dwc_pd switch sas to param_iii; an explicit sas= wins
   - logger: wandb
+  - override hydra/job_logging: console
   - _self_
 
 seed: 0
 device: cpu
 torch_threads: 0          # 0 = auto: 1 + idle cores (load average, re-read every iteration, at most 4); N = exactly N; null = torch default
 compile: false            # torch.compile the loss forward/backward and the collection policy (CPU: slower, see docs/benchmarks.md)
-resume: null              # path to a checkpoint.pt (or its run dir) to continue
+resume: null              # null | auto (continue this run dir's checkpoint, else start) | PATH (checkpoint.pt or run dir)
 progress: true
 
 model:
@@ -39,11 +40,18 @@ eval:
   enabled: true           # tracking + worst-case evaluation at the end, next to PD-III
   plot: true
 
+# Run dirs name what is trained (the variant from algo.loss and sas, not the algo= preset's
+# name); microseconds keep two commands started in the same second apart, and the run dir's
+# lock makes any remaining collision an error rather than a mix (docs/reliability.md).
 hydra:
   run:
-    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}_${algo.name}_sas-${sas.name}_seed${seed}
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S-%f}_${variant:${algo.loss},${sas.name}}_seed${seed}
   sweep:
-    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
-    subdir: ${algo.name}_sas-${sas.name}_seed${seed}
+    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S-%f}
+    subdir: ${hydra.job.num}_${variant:${algo.loss},${sas.name}}_seed${seed}
+  output_subdir: null     # the run writes config.yaml and overrides.yaml itself, after taking its dir
   job:
     chdir: false
+  callbacks:
+    sweep_summary:
+      _target_: quadrl.training.sweep.SweepSummary

@@ -11,12 +11,13 @@ defaults:
   - controller: policy     # policy (needs checkpoint=) | pd | pid
   - sas: param_iii         # PD gains of controller=pd; a checkpoint keeps its own SAS
   - optional env: default  # the airframe; the dataclass defaults where conf/env/default.yaml is absent
+  - override hydra/job_logging: console
   - _self_
 
 checkpoint: null           # checkpoint.pt or a training run dir (controller=policy)
 device: cpu
 dtype: float64             # float64: a run's numbers do not depend on its batch; float32: training numerics
-env_from_checkpoint: true  # with a checkpoint: simulate the airframe it was trained on
+env_from_checkpoint: true  # with a checkpoint: its training airframe, plus any explicit env.* override
 plot: true
 
 metrics:
@@ -26,8 +27,14 @@ metrics:
   rise_low: 0.1
   rise_high: 0.9
 
+# The dir names the scenario and what was evaluated (pd-<sas>, pid, or the checkpoint's
+# variant and seed); microseconds keep two evals started in the same second apart.
 hydra:
   run:
-    dir: outputs/eval/${now:%Y-%m-%d}/${now:%H-%M-%S}_${scenario.name}_${controller.name}
+    dir: outputs/eval/${now:%Y-%m-%d}/${now:%H-%M-%S-%f}_${scenario.name}_${eval_label:${controller.name},${sas.name},${checkpoint}}
+  sweep:
+    dir: multirun/eval/${now:%Y-%m-%d}/${now:%H-%M-%S-%f}
+    subdir: ${hydra.job.num}_${scenario.name}_${eval_label:${controller.name},${sas.name},${checkpoint}}
+  output_subdir: null
   job:
     chdir: false

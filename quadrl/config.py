@@ -7,22 +7,25 @@ every check before any work starts; a failure raises :class:`ConfigError` naming
 
 from __future__ import annotations
 
+import difflib
 import math
+import re
 from dataclasses import dataclass, field
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, ListConfig, OmegaConf
+
+from quadrl.errors import ConfigError
+
+__all__ = ["ConfigError", "TrainConfig", "check_keys", "register_configs", "to_train_config"]
 
 from quadrl.schema import doc
 
 LOSSES = ("clip", "dwc")
 AGGREGATIONS = ("product", "mean")
-DEVICES_PREFIX = ("cpu", "cuda", "mps")
-
-
-class ConfigError(ValueError):
-    """A config value is missing, of the wrong type or out of range."""
+DEVICE_PATTERN = re.compile(r"cpu|mps|cuda(:\d+)?")
+DEVICE_EXPECTED = "cpu, cuda, cuda:N (N a GPU index) or mps"
 
 
 def _require(cond: bool, key: str, value: Any, expected: str) -> None:
@@ -32,6 +35,23 @@ def _require(cond: bool, key: str, value: Any, expected: str) -> None:
 
 def _finite(x: Any) -> bool:
     return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _int(x: Any) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def check_device(value: Any, key: str = "device") -> None:
+    """``cpu``, ``cuda``, ``cuda:N`` or ``mps`` (availability is checked where it is used)."""
+    _require(
+        isinstance(value, str) and DEVICE_PATTERN.fullmatch(value) is not None,
+        key,
+        value,
+        DEVICE_EXPECTED,
+    )
+
+
+_PARAMS_ERROR = re.compile(r"QuadrotorParams\.(\w+) must be (.*?)(?:, got .*)?$")
 
 
 @dataclass
@@ -114,6 +134,34 @@ class ParamsConfig:
     substeps: int = doc(
         1, help="integration sub-steps per control step", valid="int >= 1", source="decision 5"
     )
+
+    def __post_init__(self) -> None:
+        # the dynamics' own checks (one definition of each bound), reported by config key
+        from quadrl.dynamics.params import QuadrotorParams
+
+        values = {k: getattr(self, k) for k in QuadrotorParams.physical_fields()}
+        for k in ("rate_limit_deg", "angle_limit_deg"):
+            v = getattr(self, k)
+            _require(_finite(v) and v > 0, f"env.params.{k}", v, "a finite angle > 0 (deg)")
+        try:
+            QuadrotorParams(
+                **values,
+                dt=self.dt,
+                rate_limit=math.radians(self.rate_limit_deg),
+                angle_limit=math.radians(self.angle_limit_deg),
+                integrator=self.integrator,
+                substeps=self.substeps,
+            )
+        except (TypeError, ValueError) as err:
+            match = _PARAMS_ERROR.search(" ".join(str(err).split()))
+            if match is None:
+                raise ConfigError(f"env.params is invalid: {err}") from None
+            name, expected = match.groups()
+            if name in ("rate_limit", "angle_limit"):
+                name, expected = f"{name}_deg", expected.replace("pi/2 rad", "90 deg")
+            raise ConfigError(
+                f"env.params.{name}={getattr(self, name)!r} is invalid: expected {expected}"
+            ) from None
 
 
 @dataclass
@@ -209,6 +257,13 @@ class EnvConfig:
             self.episode_length_s,
             "> 0",
         )
+        steps = self.episode_length_s / self.params.dt
+        _require(
+            steps >= 1 - 1e-9 and abs(steps - round(steps)) < 1e-6 * max(1.0, steps),
+            "env.episode_length_s",
+            self.episode_length_s,
+            f"a whole number (>= 1) of env.params.dt={self.params.dt} steps",
+        )
         limit = self.params.angle_limit_deg
         _require(
             _finite(self.init_attitude_range_deg) and 0 <= self.init_attitude_range_deg <= limit,
@@ -217,11 +272,20 @@ class EnvConfig:
             f"in [0, angle_limit_deg={limit}]",
         )
         _require(
-            len(self.desired_attitude_deg) == 3,
+            len(self.desired_attitude_deg) == 3
+            and all(_finite(x) and abs(x) < limit for x in self.desired_attitude_deg),
             "env.desired_attitude_deg",
             self.desired_attitude_deg,
-            "three angles in degrees",
+            f"three finite angles in degrees inside angle_limit_deg={limit}",
         )
+        if self.desired_attitude_range_deg is not None:
+            d = self.desired_attitude_range_deg
+            _require(
+                _finite(d) and 0 <= d <= limit,
+                "env.desired_attitude_range_deg",
+                d,
+                f"null or in [0, angle_limit_deg={limit}]",
+            )
         if self.randomize_arm_length is not None:
             r = list(self.randomize_arm_length)
             _require(
@@ -452,7 +516,14 @@ class AlgoConfig:
             _require(_finite(v) and 0 <= v <= 1, f"algo.{k}", v, "in [0, 1]")
         for k in ("num_epochs", "num_minibatches"):
             v = getattr(self, k)
-            _require(isinstance(v, int) and v >= 1, f"algo.{k}", v, "an int >= 1")
+            _require(_int(v) and v >= 1, f"algo.{k}", v, "an int >= 1")
+        if self.clip_value is not None:
+            _require(
+                _finite(self.clip_value) and self.clip_value > 0,
+                "algo.clip_value",
+                self.clip_value,
+                "null (no value clipping) or a finite number > 0",
+            )
 
 
 @dataclass
@@ -483,12 +554,9 @@ class ModelConfig:
     )
 
     def __post_init__(self) -> None:
-        _require(
-            self.hidden >= 1 and self.depth >= 1,
-            "model.hidden/depth",
-            (self.hidden, self.depth),
-            ">= 1",
-        )
+        for k in ("hidden", "depth"):
+            v = getattr(self, k)
+            _require(_int(v) and v >= 1, f"model.{k}", v, "an int >= 1")
         _require(
             self.init in ("orthogonal", "normal"),
             "model.init",
@@ -553,7 +621,15 @@ class CollectorConfig:
     def __post_init__(self) -> None:
         for k in ("total_frames", "frames_per_batch"):
             v = getattr(self, k)
-            _require(isinstance(v, int) and v >= 1, f"collector.{k}", v, "an int >= 1")
+            _require(_int(v) and v >= 1, f"collector.{k}", v, "an int >= 1")
+        fpb = self.frames_per_batch
+        _require(
+            self.total_frames % fpb == 0,
+            "collector.total_frames",
+            self.total_frames,
+            f"a multiple of collector.frames_per_batch={fpb} (whole iterations), e.g. "
+            f"{max(1, round(self.total_frames / fpb)) * fpb}",
+        )
 
 
 @dataclass
@@ -589,6 +665,13 @@ class LoggerConfig:
             self.mode,
             "one of offline, online, disabled",
         )
+        _require(
+            _int(self.log_every) and self.log_every >= 1,
+            "logger.log_every",
+            self.log_every,
+            "an int >= 1",
+        )
+        _require(bool(self.project), "logger.project", self.project, "a non-empty name")
 
 
 @dataclass
@@ -600,7 +683,12 @@ class CheckpointConfig:
     )
 
     def __post_init__(self) -> None:
-        _require(self.every_iters >= 1, "checkpoint.every_iters", self.every_iters, ">= 1")
+        _require(
+            _int(self.every_iters) and self.every_iters >= 1,
+            "checkpoint.every_iters",
+            self.every_iters,
+            "an int >= 1",
+        )
 
 
 @dataclass
@@ -651,15 +739,11 @@ class TrainConfig:
     eval: EvalConfig = field(default_factory=EvalConfig)
 
     def __post_init__(self) -> None:
-        _require(
-            self.device.split(":")[0] in DEVICES_PREFIX,
-            "device",
-            self.device,
-            "cpu, cuda, cuda:N or mps",
-        )
+        check_device(self.device)
+        _require(_int(self.seed) and 0 <= self.seed < 2**63, "seed", self.seed, "an int >= 0")
         if self.torch_threads is not None:
             _require(
-                self.torch_threads >= 0,
+                _int(self.torch_threads) and self.torch_threads >= 0,
                 "torch_threads",
                 self.torch_threads,
                 ">= 1, 0 (auto: idle cores) or null",
@@ -680,28 +764,93 @@ class TrainConfig:
     @property
     def variant(self) -> str:
         """What is actually trained, e.g. ``ppo_dwc_pd-param_iii`` or ``ppo``."""
-        base = "ppo_dwc" if self.algo.loss == "dwc" else "ppo"
-        return f"{base}_pd-{self.sas.name}" if self.sas.enabled else base
+        return variant_name(self.algo.loss, self.sas.name)
+
+
+def variant_name(loss: str, sas_name: str) -> str:
+    """The trained variant from the loss and the SAS set: ``ppo``, ``ppo_dwc``,
+    ``ppo_pd-<sas>`` or ``ppo_dwc_pd-<sas>`` (whatever the ``algo=`` preset was called)."""
+    base = "ppo_dwc" if loss == "dwc" else "ppo"
+    return base if sas_name == "none" else f"{base}_pd-{sas_name}"
 
 
 def register_configs() -> None:
-    """Register the schemas so that YAML files are validated against them."""
+    """Register the schema so that the YAML files are validated against it, and the
+    ``${variant:loss,sas}`` resolver the run-dir names use.
+
+    Only the root schema is stored: a schema stored in a group (``algo/algo_schema``) would be
+    offered by Hydra as a choice and train a mislabelled run.
+    """
     cs = ConfigStore.instance()
     cs.store(name="train_schema", node=TrainConfig)
-    cs.store(group="env", name="env_schema", node=EnvConfig)
-    cs.store(group="sas", name="sas_schema", node=SasConfig)
-    cs.store(group="algo", name="algo_schema", node=AlgoConfig)
-    cs.store(group="logger", name="logger_schema", node=LoggerConfig)
+    if not OmegaConf.has_resolver("variant"):
+        OmegaConf.register_new_resolver("variant", variant_name)
+
+
+def _leaf_keys(node: Any, prefix: str = "") -> list[str]:
+    """Dotted paths of the leaves under ``node`` (``node`` itself if it is a leaf)."""
+    if not isinstance(node, DictConfig) or len(node) == 0:
+        return [prefix.rstrip(".")]
+    out: list[str] = []
+    for k in map(str, node.keys()):
+        out.extend(_leaf_keys(node._get_node(k), f"{prefix}{k}."))
+    return out
+
+
+def _nearest(key: str, valid: list[str]) -> str:
+    leaf = key.rsplit(".", 1)[-1]
+    same_leaf = [v for v in valid if v.rsplit(".", 1)[-1] == leaf]
+    close = same_leaf or difflib.get_close_matches(key, valid, n=1, cutoff=0.6)
+    return f" (did you mean {close[0]}?)" if close else ""
+
+
+def check_keys(cfg: DictConfig, schema: type) -> None:
+    """Every key of ``cfg`` exists in ``schema`` and no schema key was removed.
+
+    Hydra lets ``+key=value`` add a key the schema does not know and ``~key`` delete one it
+    needs; both are refused here, exactly like a misspelt plain override, with the nearest
+    valid key suggested.
+    """
+    ref = OmegaConf.structured(schema)
+    valid = _leaf_keys(ref)
+
+    def walk(node: Any, ref_node: Any, prefix: str) -> None:
+        if not isinstance(ref_node, DictConfig) or ref_node._metadata.object_type in (None, dict):
+            return
+        if not isinstance(node, DictConfig):
+            return  # a wrong type is reported by the schema conversion
+        for k in map(str, node.keys()):
+            path = f"{prefix}{k}"
+            if k not in ref_node:
+                bad = _leaf_keys(node._get_node(k), path + ".")[0]
+                raise ConfigError(f"{bad} is not a config key{_nearest(bad, valid)}")
+            walk(node._get_node(k), ref_node._get_node(k), path + ".")
+        for k in map(str, ref_node.keys()):
+            if k not in node:
+                raise ConfigError(
+                    f"{prefix}{k} was removed (~{prefix}{k}): every key needs a value; "
+                    "set it instead"
+                )
+
+    walk(cfg, ref, "")
+
+
+def flat_value(value: Any) -> Any:
+    """A config value as plain containers (for comparisons and summaries)."""
+    if isinstance(value, DictConfig | ListConfig):
+        return OmegaConf.to_container(value, resolve=True)
+    return value
 
 
 def to_train_config(cfg: DictConfig) -> TrainConfig:
     """Typed, validated config; raises :class:`ConfigError` naming the first bad key."""
+    check_keys(cfg, TrainConfig)
     try:
         obj = OmegaConf.to_object(cfg)
     except ConfigError:
         raise
     except Exception as err:  # OmegaConf validation errors carry the key in their message
-        raise ConfigError(str(err)) from None
+        raise ConfigError(" ".join(str(err).split())) from None
     if not isinstance(obj, TrainConfig):
         raise ConfigError(f"expected a train config, got {type(obj).__name__}")
     return obj

@@ -3,42 +3,36 @@
     python scripts/eval.py checkpoint=outputs/RUN scenario=robustness_size
     python scripts/eval.py controller=pid scenario=tracking
     python scripts/eval.py controller=pd sas=param_ii scenario=stability
+    python scripts/eval.py checkpoint=outputs/RUN env.params.arm_length=0.8   # another airframe
 
 Writes summary.json, metrics.csv, trajectories.npz and the figures into the Hydra run dir
 and prints a table. Config: conf/eval.yaml (schema quadrl.evaluation.config.EvalAppConfig).
+Exit status as scripts/train.py (docs/reliability.md).
 """
 
 from __future__ import annotations
 
-import sys
+from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from quadrl.config import ConfigError
-from quadrl.evaluation.config import register_eval_configs, to_eval_config
+from quadrl.cli import handle_errors
+from quadrl.evaluation.config import register_eval_configs
 
 register_eval_configs()
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="eval")
 def main(cfg: DictConfig) -> None:
-    from quadrl.evaluation.api import run_eval, write_outputs
-    from quadrl.evaluation.report import format_table
+    from quadrl.evaluation.script import evaluate_into
 
-    try:
-        app = to_eval_config(cfg)
-        result = run_eval(app)
-    except ConfigError as err:
-        print(f"error: {err}", file=sys.stderr)
-        sys.exit(2)
-    out_dir = HydraConfig.get().runtime.output_dir
-    write_outputs(result, out_dir, plot=app.plot)
-    runs = result.trajectories.num_runs
-    if 1 < runs <= 40:
-        print(format_table([result], per_run=True))
-    print(format_table([result]))
+    hc = HydraConfig.get()
+    out_dir = Path(hc.runtime.output_dir)
+    with handle_errors("eval.py"):
+        text = evaluate_into(cfg, out_dir, list(hc.overrides.task))
+    print(text)
     print(f"outputs: {out_dir}")
 
 

@@ -1,10 +1,12 @@
-"""Train a quadrotor attitude policy: ``python scripts/train.py algo=ppo_dwc sas=param_iii``."""
+"""Train a quadrotor attitude policy: ``python scripts/train.py algo=ppo_dwc sas=param_iii``.
+
+Exit status (``docs/reliability.md``): 0 done, 2 config, 3 run dir, 4 checkpoint, 5 I/O,
+7 diverged; a sweep (``-m``) exits with the number of jobs that failed.
+"""
 
 from __future__ import annotations
 
 import logging
-import sys
-import traceback
 from pathlib import Path
 
 import hydra
@@ -12,7 +14,9 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig, open_dict
 
-from quadrl.config import ConfigError, register_configs
+from quadrl.cli import handle_errors
+from quadrl.config import register_configs
+from quadrl.training.sweep import run_job
 
 register_configs()
 log = logging.getLogger("quadrl")
@@ -20,8 +24,6 @@ log = logging.getLogger("quadrl")
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 def main(cfg: DictConfig) -> None:
-    from quadrl.training.run import run
-
     hc = HydraConfig.get()
     run_dir = Path(hc.runtime.output_dir)
     multirun = hc.mode == RunMode.MULTIRUN
@@ -29,23 +31,22 @@ def main(cfg: DictConfig) -> None:
     if joblib and cfg.torch_threads in (None, 0):
         with open_dict(cfg):
             cfg.torch_threads = 1  # parallel jobs share the cores: one thread each
-    try:
-        summary = run(cfg, run_dir, list(hc.overrides.task))
-    except (ConfigError, FileNotFoundError) as err:
-        log.error("%s", err)
-        sys.exit(2)
-    except Exception:
-        if not multirun:
-            raise
-        # A failed sweep job must not take the others down: record it and move on.
-        (run_dir / "FAILED").write_text(traceback.format_exc())
-        log.error("job failed, traceback in %s", run_dir / "FAILED")
+    overrides = list(hc.overrides.task)
+    if multirun:  # a failed job is recorded in its dir and the sweep goes on
+        summary = run_job(cfg, run_dir, overrides)
+    else:
+        with handle_errors("train.py"):
+            summary = run_job(cfg, run_dir, overrides, isolate=False)
+    if summary is None:
+        return
+    if summary["status"] == "skipped":
+        print(f"\n{summary['run_dir']} already finished its budget: nothing to do")
         return
     print(
         f"\n{summary['variant']}: {summary['frames']} frames in {summary['wall_time_s']:.1f} s "
         f"({summary['fps'] or 0:.0f} frames/s), final mean return {summary['final_return_mean']}"
     )
-    offline = sorted(run_dir.glob("wandb/offline-run-*"))
+    offline = sorted(Path(summary["checkpoint"]).parent.glob("wandb/offline-run-*"))
     if offline:
         print(f"offline wandb run: {offline[-1]} (upload later: wandb sync {offline[-1]})")
     report = summary.get("evaluation")

@@ -24,9 +24,11 @@ class QuadrotorAttitudeEnv(EnvBase):
     ``"desired_attitude"`` rad, ``"step_count"``) and the policy input ``"observation"``
     ``(N, 6)`` = ``[(attitude - desired) / angle_limit, rates / rate_limit]``. The action
     ``(N, 4)`` is the rotor throttles ``a_i = Omega_i^2 / Omega_m^2``; values outside [0, 1]
-    saturate (are clipped), NaN or infinite values raise. ``("next", "applied_action")`` is
-    the throttle actually applied. Conventions (units, order, signs, rotor numbering and
-    spin, Euler angles, normalisation): ``docs/spec.md``.
+    saturate (are clipped), NaN or infinite values raise, and so do integer or bool actions
+    (TypeError: convert explicitly). Stepping before ``reset()`` raises a RuntimeError that
+    says so. ``("next", "applied_action")`` is the throttle actually applied. Conventions
+    (units, order, signs, rotor numbering and spin, Euler angles, normalisation):
+    ``docs/spec.md``.
 
     Reward (Eq. 18) on the attitude error ``e``: ``-alpha |e| - beta |rates|^2``. An episode
     terminates when any angle leaves ``+-angle_limit`` and is truncated after
@@ -329,8 +331,15 @@ class QuadrotorAttitudeEnv(EnvBase):
         return self._sas_gains
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        if tensordict.get(keys.ATTITUDE, None) is None:
+            raise RuntimeError(
+                "step() before reset(): the tensordict holds no state; call env.reset() first "
+                "and step the tensordict it returns (with an 'action' added)"
+            )
         action = tensordict.get("action")
         if self._sas_gains is not None:
+            if not action.is_floating_point():
+                self._check_action(action)  # TypeError, before the SAS law would promote it
             if action.shape != (self.num_envs, 4):  # a (N, 1) residual must not broadcast
                 raise ValueError(
                     f"residual action must have shape {(self.num_envs, 4)}, "
@@ -345,7 +354,7 @@ class QuadrotorAttitudeEnv(EnvBase):
         """One control step from the state in ``tensordict`` under the throttle ``action``
         ``(N, 4)``: the output of :meth:`_step` (checked, saturated, integrated, rewarded)."""
         if self.validate_actions:
-            if action.shape != (self.num_envs, 4):
+            if action.shape != (self.num_envs, 4) or not action.is_floating_point():
                 self._check_action(action)
             finite = torch.isfinite(action.sum())  # one reduction: NaN and inf survive a sum
             if self.device.type == "cpu":
@@ -400,6 +409,12 @@ class QuadrotorAttitudeEnv(EnvBase):
         return self.worst_step_reward * (self.max_steps - step_count + 1).to(self.state_dtype)
 
     def _check_action(self, action: torch.Tensor) -> None:
+        if not action.is_floating_point():
+            # an int or bool "throttle" is almost always a bug (a discrete policy, a mask)
+            raise TypeError(
+                f"action must be a floating tensor of throttles in [0, 1], got {action.dtype}; "
+                "convert it explicitly (action.float()) if that is what you mean"
+            )
         if action.shape != (self.num_envs, 4):
             raise ValueError(
                 f"action must have shape (num_envs={self.num_envs}, 4), got {tuple(action.shape)}"

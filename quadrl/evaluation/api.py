@@ -32,10 +32,15 @@ MAX_BAR_CONDITIONS = 24
 """At most this many (start, arm length) conditions get a ``mae_bars.png``."""
 
 
-def build_controller(cfg: EvalAppConfig) -> tuple[EvalController, EnvConfig]:
+def build_controller(
+    cfg: EvalAppConfig, env_overrides: dict[str, Any] | None = None
+) -> tuple[EvalController, EnvConfig]:
     """The controller of a validated eval config and the env config to simulate it on.
 
     Loads the checkpoint for ``controller=policy``; an unreadable one raises ConfigError.
+    With ``env_from_checkpoint``, ``env_overrides`` (``{"params.arm_length": 0.8}``, keys
+    relative to ``env``) are applied on top of the checkpoint's env: an explicit airframe
+    change is evaluated as asked, never dropped in favour of the training airframe.
     """
     name = cfg.controller.name
     if name == "pd":
@@ -59,12 +64,36 @@ def build_controller(cfg: EvalAppConfig) -> tuple[EvalController, EnvConfig]:
     except (ValueError, FileNotFoundError, RuntimeError, KeyError) as err:
         raise ConfigError(f"checkpoint={cfg.checkpoint!r} could not be loaded: {err}") from None
     env_cfg = loaded.config.env if cfg.env_from_checkpoint else cfg.env
+    if cfg.env_from_checkpoint and env_overrides:
+        env_cfg = apply_env_overrides(env_cfg, env_overrides)
     return PolicyController(loaded), env_cfg
 
 
-def run_eval(cfg: EvalAppConfig) -> EvalResult:
-    """Evaluate the configured controller on the configured scenario (one batched rollout)."""
-    controller, env_cfg = build_controller(cfg)
+def apply_env_overrides(env_cfg: EnvConfig, overrides: dict[str, Any]) -> EnvConfig:
+    """``env_cfg`` with ``overrides`` (dotted keys relative to ``env``; ``""`` = all of it)
+    applied and validated again; raises ConfigError naming a bad value."""
+    from omegaconf import OmegaConf
+
+    node = OmegaConf.structured(env_cfg)
+    try:
+        for key, value in overrides.items():
+            if key:
+                OmegaConf.update(node, key, value, merge=False)
+            else:
+                node = OmegaConf.merge(node, value)
+        obj = OmegaConf.to_object(node)
+    except ConfigError:
+        raise
+    except Exception as err:
+        raise ConfigError(" ".join(str(err).split())) from None
+    assert isinstance(obj, EnvConfig)
+    return obj
+
+
+def run_eval(cfg: EvalAppConfig, env_overrides: dict[str, Any] | None = None) -> EvalResult:
+    """Evaluate the configured controller on the configured scenario (one batched rollout);
+    ``env_overrides`` as in :func:`build_controller`."""
+    controller, env_cfg = build_controller(cfg, env_overrides)
     return evaluate(
         controller, cfg.scenario, env_cfg, cfg.device, cfg.metrics.options(), DTYPES[cfg.dtype]
     )

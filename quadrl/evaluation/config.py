@@ -15,7 +15,15 @@ import torch
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
-from quadrl.config import ConfigError, EnvConfig, SasConfig, register_configs
+from quadrl.config import (
+    ConfigError,
+    EnvConfig,
+    SasConfig,
+    check_device,
+    check_keys,
+    register_configs,
+    variant_name,
+)
 from quadrl.evaluation.results import MetricOptions
 from quadrl.evaluation.scenarios import ScenarioConfig, ScenarioError, expand
 from quadrl.schema import doc
@@ -149,9 +157,32 @@ class EvalAppConfig:
 
 
 def register_eval_configs() -> None:
-    """Register ``eval_schema`` (and the training schemas the shared groups may use)."""
+    """Register ``eval_schema`` (and the training schemas the shared groups may use), and
+    the ``${eval_label:controller,sas,checkpoint}`` resolver of the run-dir name."""
     register_configs()
     ConfigStore.instance().store(name="eval_schema", node=EvalAppConfig)
+    if not OmegaConf.has_resolver("eval_label"):
+        OmegaConf.register_new_resolver("eval_label", eval_label)
+
+
+def eval_label(controller: str, sas: str, checkpoint: str | None = None) -> str:
+    """What an eval evaluates, for its dir name: ``pd-param_ii``, ``pid``, or for a policy
+    the variant its run trained (read from the run's ``config.yaml``; ``policy`` if that
+    cannot be read, the error is reported later by validation)."""
+    if controller == "pd":
+        return f"pd-{sas}"
+    if controller != "policy" or not checkpoint:
+        return str(controller)
+    from pathlib import Path
+
+    p = Path(str(checkpoint)).expanduser()
+    cfg_path = (p if p.is_dir() else p.parent) / "config.yaml"
+    try:
+        run_cfg = OmegaConf.load(cfg_path)
+        name = variant_name(str(run_cfg.algo.loss), str(run_cfg.sas.name))
+        return f"{name}_seed{run_cfg.seed}"
+    except Exception:
+        return "policy"
 
 
 def _check_gains(cfg: ControllerConfig) -> None:
@@ -198,8 +229,7 @@ def validate(cfg: EvalAppConfig) -> None:
     if cfg.dtype not in DTYPES:
         raise ConfigError(f"dtype={cfg.dtype!r} is invalid: expected one of {tuple(DTYPES)}")
     device = cfg.device
-    if device.split(":")[0] not in ("cpu", "cuda", "mps"):
-        raise ConfigError(f"device={device!r} is invalid: expected cpu, cuda, cuda:N or mps")
+    check_device(device)
     if device.startswith("cuda") and not torch.cuda.is_available():
         raise ConfigError(f"device={device!r} is not available on this machine (no CUDA)")
     try:
@@ -218,6 +248,7 @@ def validate(cfg: EvalAppConfig) -> None:
 
 def to_eval_config(cfg: DictConfig) -> EvalAppConfig:
     """Typed, validated eval config; raises ConfigError with a one-paragraph message."""
+    check_keys(cfg, EvalAppConfig)
     try:
         obj = OmegaConf.to_object(cfg)
     except ConfigError:

@@ -146,13 +146,18 @@ def _angles(value: Any, key: str, limit_deg: float) -> NDArray[np.float64]:
     rows = value
     if isinstance(rows, list | tuple) and len(rows) == 3 and all(_finite(x) for x in rows):
         rows = [rows]
-    ok = isinstance(rows, list | tuple) and all(
-        isinstance(r, list | tuple) and len(r) == 3 and all(_finite(x) for x in r) for r in rows
+    ok = (
+        isinstance(rows, list | tuple)
+        and len(rows) > 0
+        and all(
+            isinstance(r, list | tuple) and len(r) == 3 and all(_finite(x) for x in r) for r in rows
+        )
     )
     if not ok:
         raise ScenarioError(
-            f"scenario.{key}={value!r} is invalid: expected [roll, pitch, yaw] or a list of "
-            f"such triples of finite numbers in degrees, e.g. [[-30,-20,-10],[10,0,5]]"
+            f"scenario.{key}={value!r} is invalid: expected [roll, pitch, yaw] or a non-empty "
+            f"list of such triples of finite numbers in degrees, e.g. [[-30,-20,-10],[10,0,5]] "
+            "(null for no explicit starts)"
         )
     a = np.array(rows, dtype=np.float64).reshape(-1, 3)
     if (np.abs(a) >= limit_deg).any():

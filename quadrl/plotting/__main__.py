@@ -16,9 +16,12 @@ from __future__ import annotations
 
 import argparse
 import sys
+import zipfile
 from pathlib import Path
 
 from quadrl import plotting
+from quadrl.cli import one_line
+from quadrl.errors import IO_EXIT_CODE, DataError
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -29,7 +32,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("kind", choices=("responses", "mae", "arm", "map", "training"))
     parser.add_argument("paths", nargs="+", type=Path)
-    parser.add_argument("-o", "--out", type=Path, required=True, help="PNG file to write")
+    parser.add_argument(
+        "-o",
+        "--out",
+        type=Path,
+        required=True,
+        help="PNG file to write (a dir or a name without suffix: DIR/<kind>.png)",
+    )
     parser.add_argument(
         "--group",
         type=int,
@@ -56,6 +65,8 @@ def main(argv: list[str] | None = None) -> int:
         help="training: scalar names",
     )
     args = parser.parse_args(argv)
+    if args.out.is_dir() or not args.out.suffix:
+        args.out = args.out / f"{args.kind}.png"  # -o DIR: a file in it, not DIR.png
     try:
         if args.kind == "responses":
             inset = {"auto": None, "on": True, "off": False}[args.inset]
@@ -71,9 +82,12 @@ def main(argv: list[str] | None = None) -> int:
             out = plotting.plot_training_curves(
                 runs, args.out, args.metrics, args.group, smooth=args.smooth
             )
-    except (FileNotFoundError, ValueError, KeyError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as err:
+        # empty, truncated or garbled inputs: one line, never a traceback
+        print(f"error: {one_line(err)}", file=sys.stderr)
+        if isinstance(err, FileNotFoundError | KeyError):
+            return 2  # a wrong path or name on the command line
+        return IO_EXIT_CODE if isinstance(err, OSError) else DataError.exit_code
     print(out)
     return 0
 

@@ -16,6 +16,7 @@ from torchrl.envs import TransformedEnv
 
 from quadrl import keys
 from quadrl.config import TrainConfig
+from quadrl.errors import CheckpointError, CheckpointNotFoundError
 from quadrl.models import build_actor
 
 CHECKPOINT_NAME = "checkpoint.pt"
@@ -45,7 +46,7 @@ def resolve_checkpoint(path: str | Path) -> Path:
     if p.is_dir():
         p = p / CHECKPOINT_NAME
     if not p.is_file():
-        raise FileNotFoundError(
+        raise CheckpointNotFoundError(
             f"checkpoint not found: {path!s} (expected a file or a run dir "
             f"containing {CHECKPOINT_NAME})"
         )
@@ -53,19 +54,33 @@ def resolve_checkpoint(path: str | Path) -> Path:
 
 
 def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:
+    """Read a training checkpoint (file or run dir).
+
+    Raises:
+        CheckpointError: missing, truncated, unreadable or not a quadrl checkpoint (one line).
+    """
     p = resolve_checkpoint(path)
     try:
         payload = torch.load(p, map_location=map_location, weights_only=False)
     except Exception as err:
-        raise ValueError(f"checkpoint {p} could not be read: {err}") from err
-    if not isinstance(payload, dict) or "config" not in payload or "loss" not in payload:
-        raise ValueError(f"{p} is not a quadrl training checkpoint")
+        detail = " ".join(str(err).split())[:200]
+        raise CheckpointError(
+            f"checkpoint {p} could not be read (truncated or not a torch file?): {detail}"
+        ) from None
+    needed = ("config", "loss")
+    if not isinstance(payload, dict) or any(k not in payload for k in needed):
+        raise CheckpointError(f"{p} is not a quadrl training checkpoint")
     return payload
 
 
 def config_from_checkpoint(payload: dict[str, Any]) -> TrainConfig:
-    merged = OmegaConf.merge(OmegaConf.structured(TrainConfig), payload["config"])
-    obj = OmegaConf.to_object(merged)
+    """The run's typed config; a config this version cannot load raises CheckpointError."""
+    try:
+        merged = OmegaConf.merge(OmegaConf.structured(TrainConfig), payload["config"])
+        obj = OmegaConf.to_object(merged)
+    except Exception as err:
+        detail = " ".join(str(err).split())[:300]
+        raise CheckpointError(f"the checkpoint's config cannot be loaded: {detail}") from None
     assert isinstance(obj, TrainConfig)
     return obj
 
@@ -119,7 +134,11 @@ def load_policy(path: str | Path, device: str | torch.device = "cpu") -> LoadedP
     cfg = config_from_checkpoint(payload)
     env = make_env(cfg.env, cfg.sas, "cpu", num_envs=1, track_returns=False)
     actor = build_actor(env.action_spec, **model_kwargs(cfg.model))
-    actor.load_state_dict(payload["actor"])
+    try:
+        actor.load_state_dict(payload["actor"])
+    except RuntimeError as err:
+        detail = " ".join(str(err).split())[:300]
+        raise CheckpointError(f"checkpoint {path} does not match its config: {detail}") from None
     actor.to(device)
     policy = deterministic_policy(actor)
     policy.eval()

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import logging
 import os
 import uuid
@@ -12,6 +11,7 @@ from typing import Any
 from torchrl.record.loggers import CSVLogger, Logger, WandbLogger
 
 from quadrl.config import LoggerConfig
+from quadrl.errors import DataError
 
 CSV_EXP_NAME = "train"
 
@@ -34,6 +34,32 @@ def csv_dir(run_dir: str | Path) -> Path:
     return Path(run_dir) / "logs" / CSV_EXP_NAME / "scalars"
 
 
+def read_csv_rows(path: Path) -> list[tuple[float, float]]:
+    """The ``(step, value)`` rows of one CSV scalar file.
+
+    A last line without its newline is a write torn by a kill and is dropped (the resumed
+    run logs that step again); any other line that is not ``step,value`` raises
+    :class:`~quadrl.errors.DataError` naming the file and line.
+    """
+    lines = path.read_text().split("\n")
+    lines = lines[:-1]  # "" after the final newline, or the torn last line
+    rows = []
+    for number, line in enumerate(lines, 1):
+        if not line:
+            continue
+        parts = line.split(",")
+        try:
+            if len(parts) != 2:
+                raise ValueError
+            rows.append((float(parts[0]), float(parts[1])))
+        except ValueError:
+            raise DataError(
+                f"{path} line {number} is not 'step,value': {line[:60]!r}; "
+                "repair or delete that line"
+            ) from None
+    return rows
+
+
 def truncate_csv(run_dir: str | Path, max_step: int) -> None:
     """Drop CSV rows logged after ``max_step`` (a killed run may have logged past its last
     checkpoint; the resumed run logs those steps again)."""
@@ -41,11 +67,11 @@ def truncate_csv(run_dir: str | Path, max_step: int) -> None:
     if not folder.is_dir():
         return
     for f in folder.glob("*.csv"):
-        with f.open() as fh:
-            rows = [r for r in csv.reader(fh) if r and float(r[0]) <= max_step]
+        kept = [line for line in f.read_text().split("\n")[:-1] if line]
+        steps = [step for step, _ in read_csv_rows(f)]
+        kept = [line for line, step in zip(kept, steps, strict=True) if step <= max_step]
         tmp = f.with_suffix(".csv.tmp")
-        with tmp.open("w", newline="") as fh:
-            csv.writer(fh).writerows(rows)
+        tmp.write_text("".join(line + "\n" for line in kept))
         os.replace(tmp, f)
 
 

@@ -26,11 +26,14 @@ from tqdm.auto import tqdm
 
 from quadrl import keys
 from quadrl.config import ConfigError, TrainConfig
+from quadrl.errors import CheckpointError
 from quadrl.models import build_actor, build_critic, collection_policy
 from quadrl.objectives import ON_POLICY
 from quadrl.training.checkpoint import CHECKPOINT_NAME, load_checkpoint, save_checkpoint
 from quadrl.training.factory import make_env, make_loss, model_kwargs
+from quadrl.training.guard import check_finite
 from quadrl.training.logger import RunLogger, route_torchrl_logging, truncate_csv
+from quadrl.training.schedule import LinearDecay
 from quadrl.training.threads import AUTO, apply_threads
 
 log = logging.getLogger(__name__)
@@ -99,11 +102,23 @@ def train(
     fpb = cfg.collector.frames_per_batch
     n_iters = max(1, math.ceil(cfg.collector.total_frames / fpb))
     iteration, frames, wandb_id = 0, 0, None
+    schedule = LinearDecay(0, cfg.optim.lr, n_iters)
+    saved_iteration: int | None = None  # the last checkpoint on disk (divergence keeps it)
     if payload is not None:
-        loss_module.load_state_dict(payload["loss"])
-        optim.load_state_dict(payload["optimizer"])
-        iteration, frames = int(payload["iteration"]), int(payload["frames"])
+        try:
+            loss_module.load_state_dict(payload["loss"])
+            optim.load_state_dict(payload["optimizer"])
+            iteration, frames = int(payload["iteration"]), int(payload["frames"])
+        except (KeyError, RuntimeError, ValueError, TypeError) as err:
+            msg = " ".join(str(err).split())[:300]
+            raise CheckpointError(
+                f"checkpoint {cfg.resume} does not match its config: {msg}"
+            ) from None
+        saved_iteration = iteration
         wandb_id = payload.get("wandb_id")
+        n_old = math.ceil(int(payload["config"]["collector"]["total_frames"]) / fpb)
+        schedule = LinearDecay.from_checkpoint(payload, cfg.optim.lr, n_old)
+        schedule = schedule.extended(iteration, n_iters)  # continuous on a larger budget
         truncate_csv(run_dir, frames)
     if iteration >= n_iters:
         raise ConfigError(
@@ -124,7 +139,14 @@ def train(
         auto_register_policy_transforms=False,
     )
     if payload is not None:
-        _restore_streams(collector, env, payload)
+        try:
+            _restore_streams(collector, env, payload)
+        except (KeyError, RuntimeError, ValueError, TypeError) as err:
+            collector.shutdown()
+            msg = " ".join(str(err).split())[:300]
+            raise CheckpointError(
+                f"checkpoint {cfg.resume} does not match its config: {msg}"
+            ) from None
 
     replay = ReplayBuffer(
         storage=LazyTensorStorage(fpb, device=device),
@@ -169,8 +191,10 @@ def train(
             env.base_env.check_actions()  # on CUDA the per-step check is deferred to here
             if cfg.optim.anneal_lr:
                 for group in optim.param_groups:
-                    group["lr"] = cfg.optim.lr * (1.0 - iteration / n_iters)
+                    group["lr"] = schedule.lr(iteration)
             stats = _update(cfg, batch, advantage, loss_module, optim, replay, reuse, loss_fn)
+            # before anything is logged or saved: a NaN must not replace the last good state
+            check_finite(stats, loss_module, iteration + 1, ckpt_path, saved_iteration)
             iteration += 1
             frames += batch.numel()
             stats["episodes"] = float(episodes.add(batch))
@@ -194,22 +218,22 @@ def train(
             if callback is not None and callback(stats, actor):
                 stop = True
             if iteration % cfg.checkpoint.every_iters == 0 or iteration == n_iters or stop:
-                save_checkpoint(
-                    ckpt_path,
-                    _payload(
-                        cfg,
-                        config_container,
-                        loss_module,
-                        optim,
-                        collector,
-                        env,
-                        actor,
-                        iteration,
-                        frames,
-                        logger.wandb_id,
-                        episodes,
-                    ),
+                payload = _payload(
+                    cfg,
+                    config_container,
+                    loss_module,
+                    optim,
+                    collector,
+                    env,
+                    actor,
+                    iteration,
+                    frames,
+                    logger.wandb_id,
+                    episodes,
                 )
+                payload["lr_schedule"] = schedule.state()
+                save_checkpoint(ckpt_path, payload)
+                saved_iteration = iteration
             if stop:
                 break
     finally:
@@ -287,7 +311,7 @@ def _update(
                 if v.numel() == 1:
                     _accumulate(sums, k, v)
     stats = _to_floats(sums, steps) | extra
-    if cfg.algo.loss == "dwc" and "J_IS" in stats:
+    if cfg.algo.loss == "dwc" and math.isfinite(stats.get("J_IS", math.nan)):  # NaN: guard stops
         stats["alpha_is"] = float(loss_module.update_alpha_is(stats["J_IS"]))  # Eq. 12
     return stats
 

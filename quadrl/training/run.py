@@ -1,22 +1,42 @@
-"""One training job from a composed Hydra config: validate, train, evaluate, report."""
+"""One training job from a composed Hydra config: validate, own the run dir, train, evaluate.
+
+Order of work (``docs/reliability.md``): every check that needs no run dir (:func:`plan`),
+then the run dir's lock (:class:`~quadrl.rundir.RunDir`), then the checks that need the
+dir's content, and only then the first write. A command that fails before the lock leaves
+nothing behind; one that fails after it leaves ``FAILED`` and ``status.json`` saying why.
+"""
 
 from __future__ import annotations
 
-import json
+import dataclasses
 import logging
+import math
+import os
+import shutil
+import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import DictConfig, OmegaConf
 
-from quadrl.config import ConfigError, TrainConfig, to_train_config
-from quadrl.training.checkpoint import load_checkpoint, load_policy, resolve_checkpoint
+from quadrl.cli import one_line
+from quadrl.config import TrainConfig, flat_value, to_train_config
+from quadrl.errors import ConfigError, DivergenceError, RunDirError
+from quadrl.rundir import RunDir, remove_if_empty
+from quadrl.training.checkpoint import (
+    CHECKPOINT_NAME,
+    load_checkpoint,
+    load_policy,
+    resolve_checkpoint,
+)
 from quadrl.training.loop import TrainResult, resolve_device, train
+from quadrl.training.schedule import LinearDecay
 
 log = logging.getLogger(__name__)
 
-
-# Keys a resumed run may change; everything else comes from the checkpoint's config.
+# Keys a resumed run may change; any other override must equal the run's stored value.
 RESUME_OVERRIDABLE = (
     "resume",
     "progress",
@@ -29,71 +49,315 @@ RESUME_OVERRIDABLE = (
     "checkpoint.every_iters",
 )
 
+RUN_ARTEFACTS = (
+    "config.yaml",
+    CHECKPOINT_NAME,
+    "logs",
+    "status.json",
+    "train_summary.json",
+    "FAILED",
+    "eval.json",
+    "eval",
+    "wandb",
+)
+"""What a training run writes; any of them in a dir means the dir holds a run."""
+
+STATUS_NAME = "status.json"
+FAILED_NAME = "FAILED"
+VERSIONS_DIR = "versions"
+FINISHED_OUTPUTS = ("train_summary.json", "eval.json", "eval", "attitude_response.png")
+"""Outputs of a finished run that an extension of its budget would replace."""
+
+
+@dataclass
+class Plan:
+    """What a training command will do, decided before anything is written.
+
+    Attributes:
+        typed: the validated config of the run.
+        container: the same as plain containers (saved as ``config.yaml``).
+        run_dir: the dir written (the checkpoint's dir when resuming).
+        mode: ``fresh``, ``resume`` or ``skip`` (``resume=auto`` of a finished run).
+        checkpoint: the checkpoint continued, if any.
+        iteration: the checkpoint's iteration (0 for a fresh run).
+        finished: the continued run had finished its budget (its outputs are versioned).
+        auto: ``resume=auto`` asked for it.
+    """
+
+    typed: TrainConfig
+    container: dict[str, Any]
+    run_dir: Path
+    mode: str
+    checkpoint: Path | None = None
+    iteration: int = 0
+    finished: bool = False
+    auto: bool = False
+
+
+def override_keys(overrides: list[str] | None) -> list[str]:
+    """The config keys (or group names) a list of Hydra overrides sets, ``hydra.*`` left out."""
+    if not overrides:
+        return []
+    try:
+        parsed = OverridesParser.create().parse_overrides(list(overrides))
+    except Exception as err:  # the grammar's messages span lines
+        raise ConfigError(one_line(err)) from None
+    keys = [o.key_or_group for o in parsed]
+    return [k for k in keys if k != "hydra" and not k.startswith(("hydra.", "hydra/"))]
+
+
+def _container(cfg: DictConfig) -> dict[str, Any]:
+    container = OmegaConf.to_container(cfg, resolve=True)
+    assert isinstance(container, dict)
+    return {str(k): v for k, v in container.items()}
+
+
+def _differing(cfg: DictConfig, saved: DictConfig, keys: list[str]) -> list[str]:
+    out = []
+    for key in keys:
+        if key in RESUME_OVERRIDABLE:
+            continue
+        given, stored = flat_value(OmegaConf.select(cfg, key)), flat_value(saved_select(saved, key))
+        if given != stored:
+            out.append(f"{key}={given!r} (the run has {stored!r})")
+    return out
+
+
+def saved_select(saved: DictConfig, key: str) -> Any:
+    return OmegaConf.select(saved, key, throw_on_missing=False)
+
+
+def _iterations(container: dict[str, Any]) -> int:
+    c = container["collector"]
+    return math.ceil(int(c["total_frames"]) / int(c["frames_per_batch"]))
+
+
+def plan(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = None) -> Plan:
+    """Validate everything that can be checked without writing, and decide what to do.
+
+    ``resume=PATH`` continues the checkpoint at PATH in its own run dir; ``resume=auto``
+    continues ``run_dir``'s checkpoint if there is one and starts fresh otherwise. Either way
+    the given overrides must equal the run's stored values, except the
+    :data:`RESUME_OVERRIDABLE` keys, so that a requeued job can repeat its original command.
+
+    Raises:
+        ConfigError: a bad value, a differing override, or a budget that cannot be resumed.
+        CheckpointError: the checkpoint is missing or unreadable.
+    """
+    typed = to_train_config(cfg)
+    resolve_device(typed.device)
+    auto = typed.resume == "auto"
+    keys = override_keys(overrides)
+    run_dir = Path(run_dir)
+    if typed.resume is None:
+        return Plan(typed, _container(cfg), run_dir, "fresh")
+    if auto:
+        if not (run_dir / CHECKPOINT_NAME).is_file():
+            fresh = dataclasses.replace(typed, resume=None)  # nothing to load yet
+            return Plan(fresh, _container(cfg), run_dir, "fresh", auto=True)
+        ckpt = run_dir / CHECKPOINT_NAME
+    else:
+        ckpt = resolve_checkpoint(typed.resume)
+    payload = load_checkpoint(ckpt)
+    saved = OmegaConf.create(payload["config"])
+    differing = _differing(cfg, saved, keys)
+    if differing:
+        raise ConfigError(
+            f"resume={typed.resume} continues {ckpt.parent} with its stored config, but "
+            f"these overrides differ from it: {'; '.join(differing)}. Only "
+            f"{', '.join(RESUME_OVERRIDABLE)} may change on resume"
+        )
+    for key in keys:
+        if key in RESUME_OVERRIDABLE:
+            OmegaConf.update(saved, key, flat_value(OmegaConf.select(cfg, key)), force_add=True)
+    OmegaConf.update(saved, "resume", str(ckpt))
+    merged = OmegaConf.merge(OmegaConf.structured(TrainConfig), saved)
+    assert isinstance(merged, DictConfig)
+    typed = to_train_config(merged)
+    container = _container(merged)
+    iteration = int(payload["iteration"])
+    n_old, n_new = _iterations(payload["config"]), _iterations(container)
+    total = container["collector"]["total_frames"]
+    if iteration >= n_new:
+        if auto and iteration == n_new:
+            return Plan(typed, container, ckpt.parent, "skip", ckpt, iteration, True)
+        raise ConfigError(
+            f"resume={cfg.resume} is invalid: that run already trained {iteration} iterations "
+            f"and collector.total_frames={total} asks for {n_new}; give a larger "
+            "collector.total_frames to train it further"
+        )
+    finished = iteration >= n_old
+    schedule = LinearDecay.from_checkpoint(payload, typed.optim.lr, n_old)
+    if finished and typed.optim.anneal_lr and schedule.lr(iteration) <= 0.0:
+        raise ConfigError(
+            f"resume={cfg.resume} with collector.total_frames={total} is refused: that run "
+            f"finished its {n_old} iterations with optim.anneal_lr=true, so its learning rate "
+            "has decayed to 0 and more frames would not change the policy; start a new run "
+            "with the larger budget instead (docs/reliability.md, resume)"
+        )
+    return Plan(typed, container, ckpt.parent, "resume", ckpt, iteration, finished)
+
 
 def prepare(
-    cfg: DictConfig, overrides: list[str] | None = None
+    cfg: DictConfig, overrides: list[str] | None = None, run_dir: str | Path | None = None
 ) -> tuple[TrainConfig, dict[str, Any], Path | None]:
-    """Validate everything that can be checked before any work starts.
-
-    With ``resume=PATH`` the run continues with the checkpoint's config (and in its run dir);
-    only :data:`RESUME_OVERRIDABLE` keys may be given alongside.
+    """:func:`plan` for callers that run :func:`~quadrl.training.loop.train` themselves.
 
     Returns:
         The typed config, the same as plain containers, and the run dir to resume in (or None).
     """
-    typed = to_train_config(cfg)
-    resolve_device(typed.device)
-    resume_dir = None
-    if typed.resume is not None:
-        ckpt = resolve_checkpoint(typed.resume)
-        bad = [o for o in overrides or [] if o.split("=")[0].lstrip("+~") not in RESUME_OVERRIDABLE]
-        if bad:
-            raise ConfigError(
-                f"resume={typed.resume!r} continues with the checkpoint's config; these "
-                f"overrides would change it: {bad}. Only {list(RESUME_OVERRIDABLE)} may be given."
-            )
-        saved = OmegaConf.create(load_checkpoint(ckpt)["config"])
-        for key in {o.split("=")[0].lstrip("+~") for o in overrides or []}:
-            OmegaConf.update(saved, key, OmegaConf.select(cfg, key), force_add=True)
-        OmegaConf.update(saved, "resume", str(ckpt))
-        cfg = OmegaConf.merge(OmegaConf.structured(TrainConfig), saved)  # type: ignore[assignment]
-        typed = to_train_config(cfg)
-        resume_dir = ckpt.parent
-    container = OmegaConf.to_container(cfg, resolve=True)
-    assert isinstance(container, dict)
-    return typed, {str(k): v for k, v in container.items()}, resume_dir
+    if run_dir is None and cfg.get("resume") == "auto":
+        raise ConfigError("resume=auto needs the run dir it continues")
+    p = plan(cfg, run_dir or Path.cwd(), overrides)
+    return p.typed, p.container, (p.run_dir if p.mode != "fresh" else None)
+
+
+def write_status(rd: RunDir, status: str, **fields: Any) -> None:
+    """``status.json``: ``running``, ``finished``, ``failed`` or ``diverged``, with details."""
+    rd.write_json(
+        STATUS_NAME, {"status": status, "pid": os.getpid(), "time": time.time(), **fields}
+    )
+
+
+def record_failure(
+    rd: RunDir, err: BaseException, overrides: list[str] | None, **fields: Any
+) -> None:
+    """``FAILED`` (the one-line reason) and ``status.json`` in a held run dir."""
+    status = "diverged" if isinstance(err, DivergenceError) else "failed"
+    reason = one_line(err)
+    (rd.path / FAILED_NAME).write_text(reason + "\n")
+    write_status(rd, status, reason=reason, overrides=list(overrides or []), **fields)
+
+
+def _archive_finished(run_dir: Path, iteration: int) -> Path:
+    """Move a finished run's final outputs to ``versions/iter<N>/`` (with a copy of its
+    checkpoint) before an extension of its budget replaces them."""
+    dest = run_dir / VERSIONS_DIR / f"iter{iteration}"
+    if dest.exists():
+        raise RunDirError(f"{dest} exists already: the finished outputs were versioned before")
+    dest.mkdir(parents=True)
+    for name in FINISHED_OUTPUTS:
+        if (run_dir / name).exists():
+            os.replace(run_dir / name, dest / name)
+    shutil.copy2(run_dir / CHECKPOINT_NAME, dest / CHECKPOINT_NAME)
+    return dest
+
+
+def _start_fresh_in_partial(rd: RunDir, container: dict[str, Any]) -> None:
+    """``resume=auto`` with no checkpoint in a dir that holds a run killed before its first
+    checkpoint: restart it from scratch if it is the same run, refuse otherwise."""
+    stored_path = rd.path / "config.yaml"
+    existing = rd.existing()
+    same = False
+    if stored_path.is_file():
+        stored = OmegaConf.to_container(OmegaConf.load(stored_path), resolve=True)
+        assert isinstance(stored, dict)
+        drop = {k for k in RESUME_OVERRIDABLE if "." not in k}
+        strip = {k: v for k, v in stored.items() if k not in drop}
+        mine = {k: v for k, v in container.items() if k not in drop}
+        for d in (strip, mine):
+            for key in RESUME_OVERRIDABLE:
+                if "." in key:
+                    head, leaf = key.split(".", 1)
+                    if isinstance(d.get(head), dict):
+                        d[head] = {k: v for k, v in d[head].items() if k != leaf}
+        same = strip == mine
+    if not same or (rd.path / "train_summary.json").exists():
+        raise RunDirError(
+            f"run dir {rd.path} holds a different run ({', '.join(existing)}) and no checkpoint: "
+            "resume=auto will not overwrite it; choose another hydra.run.dir"
+        )
+    log.info("resume=auto: %s has no checkpoint yet, starting the run again", rd.path)
+    for name in ("logs", "wandb"):
+        shutil.rmtree(rd.path / name, ignore_errors=True)
+    for name in (FAILED_NAME, STATUS_NAME, "config.yaml"):
+        (rd.path / name).unlink(missing_ok=True)
 
 
 def run(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = None) -> dict[str, Any]:
-    """Train ``cfg`` into ``run_dir`` and, if enabled, evaluate it; returns a summary.
+    """Train ``cfg`` into ``run_dir`` (or continue a run) and, if enabled, evaluate it.
 
     Args:
         cfg: the composed config.
-        run_dir: output dir (ignored when resuming: the checkpoint's run dir is used).
-        overrides: the command-line overrides, checked against what a resume may change.
-    """
-    typed, container, resume_dir = prepare(cfg, overrides)
-    run_dir = Path(resume_dir or run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create(container)))
-    log.info("training %s (seed %d) into %s", typed.variant, typed.seed, run_dir)
-    result: TrainResult = train(typed, run_dir, container)
-    summary: dict[str, Any] = {
-        "variant": typed.variant,
-        "seed": typed.seed,
-        "frames": result.frames,
-        "iterations": result.iterations,
-        "wall_time_s": result.wall_time_s,
-        "fps": result.history[-1]["fps"] if result.history else None,
-        "final_return_mean": _last(result.history, "return_mean"),
-        "checkpoint": str(result.checkpoint),
-    }
-    if typed.eval.enabled:
-        from quadrl.evaluation import end_of_training
+        run_dir: Hydra's run dir; a ``resume=PATH`` run writes into PATH's dir instead, and
+            ``run_dir`` is removed if it is empty.
+        overrides: the command-line overrides, compared with a resumed run's config.
 
-        summary["evaluation"] = end_of_training(load_policy(result.checkpoint), run_dir)
-    (run_dir / "train_summary.json").write_text(json.dumps(summary, indent=2, default=str))
-    return summary
+    Returns:
+        A summary (``status``: ``finished`` or ``skipped``, frames, timings, final return).
+
+    Raises:
+        ConfigError, CheckpointError: before anything is written.
+        RunDirError: the dir is held by another process or holds another run (nothing written).
+        DivergenceError: training diverged (``FAILED``; the last good checkpoint is kept).
+    """
+    run_dir = Path(run_dir)
+    p = plan(cfg, run_dir, overrides)
+    if p.run_dir.resolve() != run_dir.resolve():
+        remove_if_empty(run_dir)  # Hydra made it; this command writes into the resumed run
+    if p.mode == "skip":
+        log.info("resume=auto: %s already finished its budget; nothing to do", p.run_dir)
+        return {"status": "skipped", "variant": p.typed.variant, "run_dir": str(p.run_dir)}
+    with RunDir(p.run_dir, RUN_ARTEFACTS) as rd:
+        existing = rd.existing()
+        if p.mode == "fresh" and existing:
+            if p.auto:
+                _start_fresh_in_partial(rd, p.container)
+            else:
+                raise RunDirError(
+                    f"run dir {rd.path} already holds a run ({', '.join(existing)}): continue it "
+                    f"with resume={rd.path} (or resume=auto), or choose another hydra.run.dir"
+                )
+        if p.mode == "resume":
+            # decided before the lock: make sure no other run moved the checkpoint since
+            p = plan(cfg, run_dir, overrides)
+            if p.mode == "skip":
+                return {"status": "skipped", "variant": p.typed.variant, "run_dir": str(rd.path)}
+        return _train_in(rd, p, overrides)
+
+
+def _train_in(rd: RunDir, p: Plan, overrides: list[str] | None) -> dict[str, Any]:
+    typed, run_dir = p.typed, rd.path
+    rd.attach_log("train.log")
+    fields = {"variant": typed.variant, "seed": typed.seed, "overrides": list(overrides or [])}
+    try:
+        if p.finished:
+            dest = _archive_finished(run_dir, p.iteration)
+            log.info("the finished run's outputs were moved to %s", dest)
+        (run_dir / FAILED_NAME).unlink(missing_ok=True)
+        tmp = run_dir / "config.yaml.tmp"
+        tmp.write_text(OmegaConf.to_yaml(OmegaConf.create(p.container)))
+        os.replace(tmp, run_dir / "config.yaml")
+        if p.mode == "fresh":
+            (run_dir / "overrides.yaml").write_text(OmegaConf.to_yaml(list(overrides or [])))
+        write_status(rd, "running", **fields)
+        log.info("training %s (seed %d) into %s", typed.variant, typed.seed, run_dir)
+        result: TrainResult = train(typed, run_dir, p.container)
+        summary: dict[str, Any] = {
+            "status": "finished",
+            "variant": typed.variant,
+            "seed": typed.seed,
+            "frames": result.frames,
+            "iterations": result.iterations,
+            "wall_time_s": result.wall_time_s,
+            "fps": result.history[-1]["fps"] if result.history else None,
+            "final_return_mean": _last(result.history, "return_mean"),
+            "final_crash_fraction": _last(result.history, "crash_fraction"),
+            "checkpoint": str(result.checkpoint),
+        }
+        if typed.eval.enabled:
+            from quadrl.evaluation import end_of_training
+
+            summary["evaluation"] = end_of_training(
+                load_policy(result.checkpoint), run_dir, plot=typed.eval.plot
+            )
+        rd.write_json("train_summary.json", summary)
+        final = {k: v for k, v in summary.items() if k not in ("evaluation", "status")}
+        write_status(rd, "finished", **{**fields, **final})
+        return summary
+    except BaseException as err:
+        record_failure(rd, err, overrides, variant=typed.variant, seed=typed.seed)
+        raise
 
 
 def _last(history: list[dict[str, float]], key: str) -> float | None:

@@ -45,11 +45,46 @@ def test_algo_sets_sas_default_and_explicit_sas_wins(compose_cfg, overrides, var
         ("collector.frames_per_batch=1000", "collector.frames_per_batch"),
         ("env.init_attitude_range_deg=60", "env.init_attitude_range_deg"),
         ("device=tpu", "device"),
+        ("device=cuda:abc", "device"),
+        ("env.params.dt=-1", "env.params.dt"),
+        ("env.params.arm_length=0", "env.params.arm_length"),
+        ("env.params.inertia_x=-0.1", "env.params.inertia_x"),
+        ("env.params.drag_z=-1", "env.params.drag_z"),
+        ("env.params.angle_limit_deg=95", "env.params.angle_limit_deg"),
+        ("env.params.integrator=rk5", "env.params.integrator"),
+        ("env.params.substeps=0", "env.params.substeps"),
+        ("logger.log_every=0", "logger.log_every"),
+        ("algo.clip_value=-1", "algo.clip_value"),
+        ("collector.total_frames=1000", "collector.total_frames"),  # was: 8192 trained
+        ("env.episode_length_s=0.01", "env.episode_length_s"),  # was: one step
+        ("env.episode_length_s=1.01", "env.episode_length_s"),  # was: rounded
+        ("+reward.alpha=2", "env.alpha"),  # unknown key added with +: nearest key named
+        ("+optim.lrr=1", "optim.lr"),
+        ("~model", "~model"),  # a removed key would silently fall back to the default
     ],
 )
 def test_out_of_range_values_raise_naming_the_key(compose_cfg, override, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         prepare(compose_cfg(override))
+
+
+def test_schema_is_not_offered_as_an_algo(compose_cfg):
+    from hydra.errors import ConfigCompositionException
+
+    with pytest.raises(ConfigCompositionException, match="algo_schema"):
+        compose_cfg("algo=algo_schema")  # used to train a run named ppo_dwc_pd without SAS
+
+
+def test_run_dir_names_say_what_is_trained(compose_cfg):
+    from hydra import compose, initialize_config_dir
+
+    def run_dir(*overrides):
+        with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+            cfg = compose("config", overrides=list(overrides), return_hydra_config=True)
+        return str(cfg.hydra.run.dir)
+
+    assert run_dir("algo=ppo_dwc", "sas=param_iii").endswith("_ppo_dwc_pd-param_iii_seed0")
+    assert run_dir("algo=ppo_dwc_pd", "sas=none", "seed=3").endswith("_ppo_dwc_seed3")
 
 
 def test_missing_resume_checkpoint_is_reported(compose_cfg, tmp_path):
@@ -58,26 +93,32 @@ def test_missing_resume_checkpoint_is_reported(compose_cfg, tmp_path):
 
 
 @pytest.mark.parametrize(
-    ("override", "needle"),
+    ("override", "needle", "code"),
     [
-        ("algo=nope", "algo"),
-        ("optim.lr=-1", "optim.lr"),
-        ("collector.total_frames=abc", "total_frames"),
-        ("not_a_key=1", "not_a_key"),
-        ("optim.lrr=0.1", "lrr"),
+        ("algo=nope", "algo", 1),  # Hydra's own composition error
+        ("optim.lr=-1", "optim.lr", 2),
+        ("collector.total_frames=abc", "total_frames", 2),
+        ("not_a_key=1", "not_a_key", 1),
+        ("optim.lrr=0.1", "lrr", 1),
+        ("+reward.alpha=2.0", "did you mean env.alpha", 2),  # Hydra's own hint for a bad key
+        ("env.params.dt=-1", "env.params.dt", 2),
     ],
 )
-def test_bad_overrides_exit_nonzero_without_traceback(override, needle, tmp_path):
-    env = {**os.environ, "WANDB_MODE": "disabled"}
+def test_bad_overrides_exit_nonzero_without_traceback_or_dir(override, needle, code, tmp_path):
+    env = {**os.environ, "WANDB_MODE": "disabled", "PYTHONPATH": str(ROOT)}
+    env.pop("HYDRA_FULL_ERROR", None)
+    run_dir = tmp_path / "run"
     proc = subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / "train.py"), override, f"hydra.run.dir={tmp_path}"],
+        [sys.executable, str(ROOT / "scripts" / "train.py"), override, f"hydra.run.dir={run_dir}"],
         capture_output=True,
         text=True,
         env=env,
         timeout=120,
     )
     out = proc.stdout + proc.stderr
-    assert proc.returncode != 0
+    assert proc.returncode == code, out
     assert "Traceback" not in out
     assert needle in out
-    assert not (tmp_path / "checkpoint.pt").exists()
+    assert not run_dir.exists(), "a command that failed validation left its run dir"
+    if code == 2:  # ours: exactly one line
+        assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr

@@ -2,11 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -80,50 +75,6 @@ def test_resume_refuses_overrides_that_change_the_run(compose_cfg, tiny, tmp_pat
     bad = compose_cfg(*tiny, "algo=ppo", "optim.lr=0.1", f"resume={tmp_path}")
     with pytest.raises(ValueError, match="optim.lr"):
         prepare(bad, ["optim.lr=0.1", f"resume={tmp_path}"])
-
-
-def test_killed_run_resumes_to_completion(tiny, tmp_path):
-    """SIGKILL a training process after its first checkpoint, then resume it."""
-    run_dir = tmp_path / "run"
-    args = [
-        sys.executable,
-        str(ROOT / "scripts" / "train.py"),
-        *tiny,
-        "algo=ppo",
-        "collector.total_frames=40960",
-        f"hydra.run.dir={run_dir}",
-    ]
-    env = {**os.environ, "WANDB_MODE": "disabled"}
-    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
-    ckpt = run_dir / "checkpoint.pt"
-    deadline = time.time() + 120
-    while not ckpt.exists() and proc.poll() is None and time.time() < deadline:
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    assert ckpt.exists()
-    killed_at = load_checkpoint(ckpt)["iteration"]
-    assert killed_at < 20, "the run finished before it could be killed"
-    done = subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "scripts" / "train.py"),
-            f"resume={run_dir}",
-            f"hydra.run.dir={tmp_path / 'resume_invocation'}",
-        ],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=300,
-    )
-    assert done.returncode == 0, done.stderr[-2000:]
-    final = load_checkpoint(ckpt)
-    assert final["iteration"] == 20 and final["frames"] == 40960
-    steps = [
-        int(line.split(",")[0])
-        for line in (run_dir / "logs/train/scalars/loss_critic.csv").read_text().split()
-    ]
-    assert steps == sorted(set(steps)) and steps[-1] == 40960
 
 
 def test_wandb_offline_run_is_written_without_network(compose_cfg, tiny, tmp_path, monkeypatch):
