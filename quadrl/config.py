@@ -17,10 +17,9 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from quadrl.errors import ConfigError
+from quadrl.schema import doc
 
 __all__ = ["ConfigError", "TrainConfig", "check_keys", "register_configs", "to_train_config"]
-
-from quadrl.schema import doc
 
 LOSSES = ("clip", "dwc")
 AGGREGATIONS = ("product", "mean")
@@ -201,7 +200,7 @@ class EnvConfig:
         5.0,
         help="training episodes are truncated after this",
         unit="s",
-        valid="> 0",
+        valid="a whole number (>= 1) of params.dt steps",
         source="decision 19",
     )
     init_attitude_range_deg: float = doc(
@@ -605,9 +604,9 @@ class CollectorConfig:
 
     total_frames: int = doc(
         3_276_800,
-        help="training budget, rounded up to whole iterations",
+        help="training budget, a whole number of iterations (refused otherwise, never rounded)",
         unit="frames",
-        valid="int >= 1",
+        valid="int >= 1, a multiple of frames_per_batch",
         source="decision 15",
     )
     frames_per_batch: int = doc(
@@ -724,8 +723,10 @@ class TrainConfig:
     )
     resume: str | None = doc(
         None,
-        help="a checkpoint.pt (or its run dir) to continue, with that run's config",
-        valid="null or an existing path",
+        help="auto = continue this run dir's checkpoint if there is one, else start; or a "
+        "checkpoint.pt (or its run dir) to continue in its own dir, with that run's config "
+        "(docs/reliability.md)",
+        valid="null, auto or an existing path",
     )
     progress: bool = doc(True, help="show a progress bar")
     env: EnvConfig = field(default_factory=EnvConfig)

@@ -97,7 +97,7 @@ def test_missing_resume_checkpoint_is_reported(compose_cfg, tmp_path):
     [
         ("algo=nope", "algo", 1),  # Hydra's own composition error
         ("optim.lr=-1", "optim.lr", 2),
-        ("collector.total_frames=abc", "total_frames", 2),
+        ("collector.total_frames=abc", "total_frames", 1),  # Hydra: not an int
         ("not_a_key=1", "not_a_key", 1),
         ("optim.lrr=0.1", "lrr", 1),
         ("+reward.alpha=2.0", "did you mean env.alpha", 2),  # Hydra's own hint for a bad key
