@@ -82,6 +82,9 @@ SCHEDULE = 6_000_000  # collector.total_frames of the threshold runs: sets the l
 def compose_cfg(overrides: list[str]) -> tuple[TrainConfig, dict[str, Any]]:
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         cfg = compose("config", overrides=BASE + overrides)
+    # whole iterations, as the trainer rounded the budget itself before it refused to
+    fpb = cfg.collector.frames_per_batch
+    cfg.collector.total_frames = -(-cfg.collector.total_frames // fpb) * fpb
     typed, container, _ = prepare(cfg)
     return typed, container
 

@@ -167,7 +167,7 @@ class StudySpec:
         name: study name; the study dir is ``out / name``.
         out: parent dir of studies (``reports/``).
         seeds: seeds per variant (0 .. seeds - 1).
-        frames: frames per run (rounded up to whole iterations by the trainer).
+        frames: frames per run (rounded up to whole iterations: :attr:`run_frames`).
         jobs: parallel jobs (training and evaluation), one torch thread each.
         quick: the small smoke-test budget.
         frames_per_batch: frames per iteration (must match the training overrides).

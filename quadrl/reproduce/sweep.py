@@ -80,7 +80,7 @@ def sweep_commands(spec: StudySpec, python: str = sys.executable) -> list[list[s
                 f"hydra.sweep.dir={hydra_path(spec.runs_dir / tag)}",
                 *overrides,
                 f"seed={seeds}",
-                f"collector.total_frames={spec.frames}",
+                f"collector.total_frames={spec.run_frames}",  # whole iterations: no rounding
                 *spec.train_overrides,
             ]
         )

@@ -19,7 +19,7 @@ def test_ppo_reaches_tracking_mae_below_one_degree(compose_cfg, tmp_path, seed):
         "logger=csv",
         "progress=false",
         "eval.enabled=false",
-        "collector.total_frames=3_000_000",
+        "collector.total_frames=3_014_656",  # 92 iterations
         f"seed={seed}",
     )
     typed, container, _ = prepare(cfg)
