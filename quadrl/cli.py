@@ -47,7 +47,7 @@ def one_line(err: BaseException) -> str:
 
 def report(err: BaseException, prog: str) -> int:
     """Print ``err`` as ``prog: error: ...`` on stderr and return its exit status."""
-    print(f"{prog}: error: {one_line(err)}", file=sys.stderr)
+    sys.stderr.write(f"{prog}: error: {one_line(err)}\n")
     return exit_code(err) or 1
 
 

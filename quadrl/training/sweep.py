@@ -161,7 +161,14 @@ class SweepSummary(Callback):
         if not sweep_dir.is_dir():
             return
         rows, bad = write_summary(sweep_dir)
-        print(f"sweep summary: {sweep_dir / 'summary.md'} ({len(rows) - bad}/{len(rows)} ok)")
+        log.info(
+            "sweep summary: %s (%d of %d jobs ok)",
+            sweep_dir / "summary.md",
+            len(rows) - bad,
+            len(rows),
+        )
         if bad:
-            print(f"{bad} of {len(rows)} jobs failed", file=sys.stderr)
+            log.error(
+                "%d of %d jobs did not finish: see %s", bad, len(rows), sweep_dir / "summary.md"
+            )
             sys.exit(min(bad, MAX_EXIT))
