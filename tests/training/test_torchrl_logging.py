@@ -24,7 +24,10 @@ def test_torchrl_info_is_dropped_and_warnings_reach_the_run_logs(
     torchrl_logger, caplog, monkeypatch
 ):
     monkeypatch.delenv("RL_LOGGING_LEVEL", raising=False)
-    assert torchrl_logger.handlers and not torchrl_logger.propagate  # TorchRL's default
+    # TorchRL's default state (an earlier in-process training run may have routed it already)
+    if not torchrl_logger.handlers:
+        torchrl_logger.addHandler(logging.StreamHandler())
+    torchrl_logger.propagate = False
     route_torchrl_logging()
     torchrl_logger.info("Initialized LazyTensorStorage")
     torchrl_logger.warning("a real warning")
