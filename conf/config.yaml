@@ -53,5 +53,7 @@ hydra:
   job:
     chdir: false
   callbacks:
+    run_dir_probe:
+      _target_: quadrl.rundir.RunDirProbe
     sweep_summary:
       _target_: quadrl.training.sweep.SweepSummary

@@ -38,3 +38,6 @@ hydra:
   output_subdir: null
   job:
     chdir: false
+  callbacks:
+    run_dir_probe:
+      _target_: quadrl.rundir.RunDirProbe

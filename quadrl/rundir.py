@@ -17,6 +17,8 @@ import os
 from pathlib import Path
 from typing import Any
 
+from hydra.experimental.callback import Callback
+
 from quadrl.errors import RunDirError
 
 LOCK_NAME = ".lock"
@@ -24,6 +26,10 @@ STRAY_PATTERNS = ("checkpoint.pt.*.tmp", "*.json.tmp", "logs/**/*.csv.tmp")
 """Temporary files a killed writer leaves behind (atomic writes rename them on success)."""
 
 _FORMAT = "[%(asctime)s][%(name)s][%(levelname)s] - %(message)s"
+
+PREEXISTING: set[Path] = set()
+"""Run dirs that existed before Hydra created them (see :class:`RunDirProbe`): a failed
+command never removes a dir the user made."""
 
 
 class RunDir:
@@ -112,6 +118,8 @@ def remove_if_empty(path: str | Path, root: str | Path | None = None) -> None:
     (Hydra creates the run dir before the script can check anything)."""
     root = Path(root or Path.cwd()).resolve()
     p = Path(path).resolve()
+    if p == root or p in PREEXISTING:
+        return
     try:
         p.rmdir()
     except OSError:
@@ -123,3 +131,15 @@ def remove_if_empty(path: str | Path, root: str | Path | None = None) -> None:
         except OSError:
             return
         p = p.parent
+
+
+class RunDirProbe(Callback):
+    """Hydra callback (``hydra.callbacks`` in ``conf/*.yaml``): notes whether the run dir
+    existed before Hydra creates it, so that :func:`remove_if_empty` leaves such a dir."""
+
+    def on_run_start(self, config: Any, **kwargs: Any) -> None:
+        from omegaconf import OmegaConf
+
+        path = Path(str(OmegaConf.select(config, "hydra.run.dir"))).resolve()
+        if path.exists():
+            PREEXISTING.add(path)

@@ -198,3 +198,25 @@ def test_csv_torn_last_line_is_dropped_and_garbage_is_named(tmp_path):
     f.write_text("2048,1.0\nnot a row\n4096,2.0\n")
     with pytest.raises(DataError, match=r"x\.csv line 2"):
         truncate_csv(tmp_path, 4096)
+
+
+def test_a_failed_command_removes_only_the_empty_dirs_hydra_made(tmp_path):
+    from quadrl.rundir import PREEXISTING, remove_if_empty
+
+    made = tmp_path / "outputs" / "2026-01-01" / "run"
+    made.mkdir(parents=True)
+    remove_if_empty(made, root=tmp_path)
+    assert not (tmp_path / "outputs").exists() and tmp_path.is_dir()  # never the root
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    PREEXISTING.add(mine.resolve())
+    try:
+        remove_if_empty(mine, root=tmp_path)
+        assert mine.is_dir(), "removed a dir the user had made"
+    finally:
+        PREEXISTING.discard(mine.resolve())
+    busy = tmp_path / "busy"
+    busy.mkdir()
+    (busy / ".lock").write_text("1\n")
+    remove_if_empty(busy, root=tmp_path)
+    assert busy.is_dir()
