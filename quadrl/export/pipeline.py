@@ -1,0 +1,215 @@
+"""A checkpoint to a :class:`~quadrl.export.spec.ControllerSpec`, read from the training
+env's own transform chain, so that observation normalisation or history added to the
+pipeline is exported, or refused by name, never silently dropped."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import torch
+from torchrl.envs import (
+    CatFrames,
+    Compose,
+    ObservationNorm,
+    RewardSum,
+    StepCounter,
+    Transform,
+    TransformedEnv,
+    VecNorm,
+)
+from torchrl.envs.transforms import VecNormV2
+
+from quadrl import keys
+from quadrl.export.spec import Affine, ControllerSpec, History, Mlp, Sas, Stage, observation_scale
+from quadrl.models import GaussianHead
+from quadrl.transforms import StabilityAugmentationTransform
+
+
+class ExportError(ValueError):
+    """The checkpoint holds something the exporters cannot reproduce."""
+
+
+# transforms that never change what the policy reads or what reaches the rotors
+_IGNORED: tuple[type, ...] = (RewardSum, StepCounter)
+
+StageConverter = Callable[[Transform, int], list[Stage]]
+"""``(transform, current observation size) -> stages``."""
+
+
+def _observation_norm(t: Transform, dim: int) -> list[Stage]:
+    assert isinstance(t, ObservationNorm)
+    if not t.initialized:
+        raise ExportError("ObservationNorm has no loc/scale (call init_stats before training)")
+    loc, scale = (_per_feature(torch.as_tensor(v), dim) for v in (t.loc, t.scale))
+    if not bool(torch.isfinite(loc).all() and torch.isfinite(scale).all()):
+        raise ExportError("observation normalisation has no statistics yet (non-finite loc/scale)")
+    one, zero = torch.ones(dim), torch.zeros(dim)
+    if t.standard_normal:  # (x - loc) / scale
+        return [Affine(mul=one, sub=loc, div=scale, add=zero)]
+    return [Affine(mul=scale, sub=zero, div=one, add=loc)]  # x * scale + loc
+
+
+def _per_feature(v: torch.Tensor, dim: int) -> torch.Tensor:
+    v = v.detach().float()
+    if v.ndim > 1:  # statistics kept per env: one controller needs them equal
+        rows = v.reshape(-1, v.shape[-1])
+        if not bool((rows == rows[0]).all()):
+            raise ExportError(
+                f"normalisation statistics differ across envs (shape {tuple(v.shape)}): "
+                "export needs one set (e.g. VecNormV2(reduce_batch_dims=True))"
+            )
+        v = rows[0]
+    return v.expand(dim).clone()
+
+
+def _vec_norm(t: Transform, dim: int) -> list[Stage]:
+    assert isinstance(t, VecNorm | VecNormV2)
+    try:
+        frozen = t.to_observation_norm()  # the running statistics as they are now
+    except (AttributeError, RuntimeError, NotImplementedError):
+        raise ExportError(f"{type(t).__name__} has no statistics yet (nothing collected)") from None
+    if isinstance(frozen, Compose):
+        raise ExportError("VecNorm over several keys: only the observation can be exported")
+    return _observation_norm(frozen, dim)
+
+
+def _cat_frames(t: Transform, dim: int) -> list[Stage]:
+    assert isinstance(t, CatFrames)
+    if t.dim != -1:
+        raise ExportError(f"CatFrames(dim={t.dim}): only dim=-1 (features) can be exported")
+    if getattr(t, "future", False):
+        raise ExportError("CatFrames(future=True) reads future frames: not a controller")
+    return [History(int(t.N), dim, str(t.padding), float(t.padding_value))]
+
+
+STAGE_CONVERTERS: dict[type, StageConverter] = {
+    ObservationNorm: _observation_norm,
+    VecNorm: _vec_norm,
+    VecNormV2: _vec_norm,
+    CatFrames: _cat_frames,
+}
+"""How each observation transform is exported; add an entry to support a new one."""
+
+
+def _transforms(env: TransformedEnv) -> list[Transform]:
+    t = env.transform
+    return list(t.transforms) if isinstance(t, Compose) else [t]
+
+
+def spec_from_env(
+    env: TransformedEnv, head: GaussianHead, in_key: Any = keys.OBSERVATION
+) -> tuple[list[Stage], Sas | None]:
+    """Observation stages and SAS of ``env``'s transform chain for an actor reading
+    ``in_key``; raises :class:`ExportError` naming any transform it cannot reproduce."""
+    base = env.base_env
+    p = base.params
+    stages: list[Stage] = [observation_scale(p.angle_limit, p.rate_limit)]
+    key: Any = keys.OBSERVATION
+    dim = 6
+    sas = None
+    for t in _transforms(env):
+        if isinstance(t, StabilityAugmentationTransform):
+            lift = t.total_lift
+            if isinstance(lift, torch.Tensor):
+                if lift.numel() > 1 and not bool((lift == lift.flatten()[0]).all()):
+                    raise ExportError("per-env total_lift: export needs one airframe")
+                lift = float(lift.flatten()[0])
+            sas = Sas(k_p=t.gains.k_p, k_d=t.gains.k_d, total_lift=float(lift))
+            continue
+        if isinstance(t, _IGNORED):
+            continue
+        touched = {*t.in_keys, *t.out_keys, *t.in_keys_inv, *t.out_keys_inv}
+        convert = next((f for cls, f in STAGE_CONVERTERS.items() if isinstance(t, cls)), None)
+        if convert is None:
+            if touched & {key, "action", keys.ATTITUDE, keys.RATES, keys.DESIRED_ATTITUDE}:
+                raise ExportError(
+                    f"cannot export the env transform {type(t).__name__} (keys "
+                    f"{sorted(map(str, touched))}): add a converter to STAGE_CONVERTERS"
+                )
+            continue
+        if list(t.in_keys) != [key]:
+            if key in touched:
+                raise ExportError(f"{type(t).__name__} reads {t.in_keys}: only {key!r} is exported")
+            continue
+        for st in convert(t, dim):
+            stages.append(st)
+            if isinstance(st, History):
+                dim *= st.frames
+        key = t.out_keys[0]
+    if in_key != key:
+        raise ExportError(
+            f"the actor reads {in_key!r}, but the observation pipeline ends in {key!r}"
+        )
+    if head_in_dim(head) != dim:
+        raise ExportError(f"the actor takes {head_in_dim(head)} inputs, the pipeline gives {dim}")
+    return stages, sas
+
+
+def head_in_dim(head: GaussianHead) -> int:
+    linear = next(m for m in head.nets[0].modules() if isinstance(m, torch.nn.Linear))
+    return int(linear.in_features)
+
+
+def mlp_from_head(head: GaussianHead) -> Mlp:
+    """The actor's mean network as plain tensors; only Linear/Tanh stacks are exportable."""
+    nets = []
+    for net in head.nets:
+        layers = []
+        mods = list(net.children())
+        for i, m in enumerate(mods):
+            if isinstance(m, torch.nn.Linear):
+                layers.append((m.weight.detach().float().clone(), m.bias.detach().float().clone()))
+            elif not isinstance(m, torch.nn.Tanh) or i == len(mods) - 1:
+                raise ExportError(f"actor layer {type(m).__name__} at {i}: only Linear/Tanh MLPs")
+        nets.append(tuple(layers))
+    return Mlp(
+        nets=tuple(nets),
+        center=head.center.detach().float().clone(),
+        half_width=head.half_width.detach().float().clone(),
+    )
+
+
+def find_head(module: torch.nn.Module) -> GaussianHead:
+    heads = [m for m in module.modules() if isinstance(m, GaussianHead)]
+    if len(heads) != 1:
+        raise ExportError(f"expected one GaussianHead in the policy, found {len(heads)}")
+    return heads[0]
+
+
+def load_spec(path: str | Path) -> ControllerSpec:
+    """The deterministic controller of a training checkpoint (file or run dir).
+
+    Builds the training env from the checkpoint's config, loads its saved transform state
+    (running normalisation statistics), and reads the actor through
+    :func:`quadrl.training.checkpoint.load_policy`.
+    """
+    from quadrl.training.checkpoint import load_checkpoint, load_policy, resolve_checkpoint
+    from quadrl.training.factory import make_env
+
+    ckpt = resolve_checkpoint(path)
+    loaded = load_policy(ckpt)
+    payload = load_checkpoint(ckpt)
+    cfg = loaded.config
+    env = make_env(cfg.env, cfg.sas, "cpu", num_envs=1)  # the training chain
+    if "env_transform" in payload:
+        try:
+            env.transform.load_state_dict(payload["env_transform"])
+        except RuntimeError as err:
+            raise ExportError(f"{ckpt}: the saved env transforms do not match: {err}") from None
+    head = find_head(loaded.policy)
+    in_key = loaded.policy.in_keys[0] if len(loaded.policy.in_keys) == 1 else None
+    stages, sas = spec_from_env(env, head, in_key)
+    p = env.base_env.params
+    meta = {
+        "variant": loaded.name,
+        "frames": loaded.frames,
+        "checkpoint": str(ckpt),
+        "angle_limit_rad": p.angle_limit,
+        "rate_limit_rad_s": p.rate_limit,
+        "angle_limit_deg": math.degrees(p.angle_limit),
+        "rate_limit_deg_s": math.degrees(p.rate_limit),
+    }
+    return ControllerSpec(tuple(stages), mlp_from_head(head), sas, meta)
