@@ -39,6 +39,7 @@ class ReferenceController(nn.Module):
                     self.register_buffer(name, t.detach().float().clone())
                 self._affine.append(names)
         self.nets = nn.ModuleList(_mlp(net) for net in spec.mlp.nets)
+        self.requires_grad_(False)  # a controller: exports return plain tensors
         self.register_buffer("center", spec.mlp.center.detach().float().clone())
         self.register_buffer("half_width", spec.mlp.half_width.detach().float().clone())
         sas = spec.sas

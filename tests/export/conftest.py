@@ -3,6 +3,7 @@ last layer scaled up so that the policy's part of the throttle is not negligible
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import pytest
@@ -73,4 +74,12 @@ def ckpt_trained(tmp_path_factory) -> Path:
         )
     typed, container, _ = prepare(cfg)
     run_dir = tmp_path_factory.mktemp("trained")
-    return train(typed, run_dir, container).checkpoint
+    # training reroutes TorchRL's logger (quadrl.training.logger); leave it as found for
+    # the tests that check that routing
+    lg = logging.getLogger("torchrl")
+    saved = (list(lg.handlers), lg.propagate, lg.level)
+    try:
+        return train(typed, run_dir, container).checkpoint
+    finally:
+        lg.handlers[:] = saved[0]
+        lg.propagate, lg.level = saved[1], saved[2]

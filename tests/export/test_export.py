@@ -73,6 +73,8 @@ def test_every_format_matches_reference_on_10k_inputs(fmt, which, request, tmp_p
     want = reference_rollout(spec, err, rates)
     if fmt == "torchscript":
         got = run_torchscript(path, err, rates)
+        module = torch.jit.load(str(path))  # used as is, it gives plain tensors
+        assert not module(torch.from_numpy(err[:2]), torch.from_numpy(rates[:2])).requires_grad
     elif fmt == "onnx":
         got = run_onnx(path, err, rates)
     else:
