@@ -20,6 +20,7 @@ from pathlib import Path
 
 import torch
 
+from quadrl.controllers.laws import PDGains, pd_gain_matrix
 from quadrl.export.spec import Affine, ControllerSpec, History
 
 PER_LINE = 6
@@ -132,19 +133,27 @@ def _output_code(spec: ControllerSpec) -> list[str]:
     if spec.sas is None:
         return body
     s = spec.sas
+    k = pd_gain_matrix(PDGains(k_p=s.k_p, k_d=s.k_d), torch.device("cpu"), torch.float32)
+    rows = [f"        {{{', '.join(_lit(float(v)) for v in row)}}}," for row in k.tolist()]
     pre = [
-        "    /* Eqs. 16-17: tau = K_P e + K_D rates (sign: docs/deviations.md), then the mixer */",
-        f"    const float k_p[3] = {{{', '.join(_lit(v) for v in s.k_p)}}};",
-        f"    const float k_d[3] = {{{', '.join(_lit(v) for v in s.k_d)}}};",
+        "    /* Eqs. 16-17 folded into [e, rates] @ K + T / 4 (quadrl.controllers.laws;",
+        "       sign of the gains: docs/deviations.md) */",
+        "    static const float K[6][4] = {",
+        *rows,
+        "    };",
         f"    const float lift = {_lit(s.total_lift)};",
-        "    float tau[3], k[4];",
-        "    for (i = 0; i < 3; ++i) {",
-        "        tau[i] = k_p[i] * attitude_error_rad[i] + k_d[i] * rates_rad_s[i];",
+        "    const float s6[6] = {attitude_error_rad[0], attitude_error_rad[1],",
+        "                         attitude_error_rad[2], rates_rad_s[0], rates_rad_s[1],",
+        "                         rates_rad_s[2]};",
+        "    float k[4];",
+        "    for (i = 0; i < 4; ++i) {",
+        "        int j;",
+        "        float acc = 0.0f;",
+        "        for (j = 0; j < 6; ++j) {",
+        "            acc += s6[j] * K[j][i];",
+        "        }",
+        "        k[i] = acc + 0.25f * lift;",
         "    }",
-        "    k[0] = 0.25f * (lift + tau[2] - 2.0f * tau[1]);",
-        "    k[1] = 0.25f * (lift - tau[2] - 2.0f * tau[0]);",
-        "    k[2] = 0.25f * (lift + tau[2] + 2.0f * tau[1]);",
-        "    k[3] = 0.25f * (lift - tau[2] + 2.0f * tau[0]);",
     ]
     return pre + body
 

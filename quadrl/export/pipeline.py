@@ -110,14 +110,13 @@ def spec_from_env(
     key: Any = keys.OBSERVATION
     dim = 6
     sas = None
+    if getattr(base, "fused_sas", None) is not None:  # the SAS law inside the env step
+        gains = base.fused_sas
+        lift = base._sas_lift if base._sas_lift is not None else base.total_lift
+        sas = Sas(k_p=gains.k_p, k_d=gains.k_d, total_lift=_one_lift(lift))
     for t in _transforms(env):
         if isinstance(t, StabilityAugmentationTransform):
-            lift = t.total_lift
-            if isinstance(lift, torch.Tensor):
-                if lift.numel() > 1 and not bool((lift == lift.flatten()[0]).all()):
-                    raise ExportError("per-env total_lift: export needs one airframe")
-                lift = float(lift.flatten()[0])
-            sas = Sas(k_p=t.gains.k_p, k_d=t.gains.k_d, total_lift=float(lift))
+            sas = Sas(k_p=t.gains.k_p, k_d=t.gains.k_d, total_lift=_one_lift(t.total_lift))
             continue
         if isinstance(t, _IGNORED):
             continue
@@ -146,6 +145,14 @@ def spec_from_env(
     if head_in_dim(head) != dim:
         raise ExportError(f"the actor takes {head_in_dim(head)} inputs, the pipeline gives {dim}")
     return stages, sas
+
+
+def _one_lift(lift: Any) -> float:
+    if isinstance(lift, torch.Tensor):
+        if lift.numel() > 1 and not bool((lift == lift.flatten()[0]).all()):
+            raise ExportError("per-env total_lift: export needs one airframe")
+        return float(lift.flatten()[0])
+    return float(lift)
 
 
 def head_in_dim(head: GaussianHead) -> int:

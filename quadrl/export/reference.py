@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-from quadrl.controllers.laws import mix
+from quadrl.controllers.laws import PDGains, pd_gain_matrix
 from quadrl.export.spec import Affine, ControllerSpec, History
 
 
@@ -22,8 +22,7 @@ class ReferenceController(nn.Module):
 
     center: Tensor
     half_width: Tensor
-    k_p: Tensor
-    k_d: Tensor
+    gain_matrix: Tensor
     state0: Tensor
 
     def __init__(self, spec: ControllerSpec) -> None:
@@ -45,10 +44,11 @@ class ReferenceController(nn.Module):
         sas = spec.sas
         self.has_sas = sas is not None
         if sas is not None:
-            # buffers, not laws.pd_torque's cached gain tensors: a trace must see the same
-            # graph on every call
-            self.register_buffer("k_p", torch.tensor(sas.k_p, dtype=torch.float32))
-            self.register_buffer("k_d", torch.tensor(sas.k_d, dtype=torch.float32))
+            # laws.pd_throttle's (6, 4) matrix as a buffer: a trace must see the same graph
+            # on every call, and the cache would hand it a constant only from the second
+            gains = PDGains(k_p=sas.k_p, k_d=sas.k_d)
+            k = pd_gain_matrix(gains, torch.device("cpu"), torch.float32).clone()
+            self.register_buffer("gain_matrix", k)
             self.total_lift = float(sas.total_lift)
         if self.stateful:
             # the state after a reset, kept in exports (TorchScript: ``module.state0``)
@@ -87,10 +87,10 @@ class ReferenceController(nn.Module):
         out = torch.cat([net(x) for net in self.nets], dim=-1)
         action = self.center + self.half_width * out  # the Gaussian's mean (quadrl.models)
         if self.has_sas:
-            # Eq. 14 with k(s) of Eqs. 16-17 (sign: docs/deviations.md), from the physical
-            # error and rates: laws.pd_torque's law, laws.mix's mixer
-            tau = self.k_p * attitude_error_rad + self.k_d * rates_rad_s
-            action = mix(tau, self.total_lift) + action
+            # Eq. 14 with k(s) of Eqs. 16-17 (sign: docs/deviations.md) from the physical
+            # error and rates, in laws.pd_throttle's operation order
+            k = torch.cat((attitude_error_rad, rates_rad_s), dim=-1) @ self.gain_matrix
+            action = k.add(self.total_lift, alpha=0.25) + action
         throttle = action.clamp(0.0, 1.0)
         if not self.stateful:
             return throttle
