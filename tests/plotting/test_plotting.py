@@ -48,6 +48,88 @@ def eval_dirs(tmp_path_factory) -> dict[str, Path]:
     return out
 
 
+@pytest.fixture
+def figures(monkeypatch) -> list:
+    """Every matplotlib figure saved during the test, in order, for reading its artists."""
+    from matplotlib.figure import Figure
+
+    saved: list = []
+    original = Figure.savefig
+
+    def savefig(self, *args, **kwargs):
+        saved.append(self)
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", savefig)
+    return saved
+
+
+def _solid_lines(ax) -> list:
+    return [ln for ln in ax.get_lines() if ln.get_linestyle() == "-" and len(ln.get_xdata()) > 1]
+
+
+def test_each_response_panel_plots_that_axis_of_the_trajectories(eval_dirs, tmp_path, figures):
+    from quadrl.evaluation.io import Trajectories
+
+    # run 1 marked as having left the envelope at 1 s: its line must end there
+    t = Trajectories.load(eval_dirs["grid_pd1"] / "trajectories.npz")
+    t.alive[1, 50:] = False
+    t.save(tmp_path / "trajectories.npz")
+    plotting.plot_attitude_responses([tmp_path / "trajectories.npz"], tmp_path / "r.png")
+    (fig,) = figures
+    panels = fig.axes[:3]
+    for a, ax in enumerate(panels):
+        lines = _solid_lines(ax)
+        assert len(lines) == t.num_runs
+        for i, line in enumerate(lines):
+            np.testing.assert_array_equal(line.get_xdata(), t.time)
+            expected = np.where(t.alive[i], t.attitude_deg[i, :, a], np.nan)
+            np.testing.assert_array_equal(line.get_ydata(), expected, err_msg=f"axis {a} run {i}")
+        (target,) = [ln for ln in ax.get_lines() if ln.get_linestyle() == "--"]
+        np.testing.assert_array_equal(target.get_ydata(), t.desired_deg[0, :, a])
+
+
+def _bar_heights(ax, label: str) -> np.ndarray:
+    from matplotlib.container import BarContainer
+
+    (bars,) = [c for c in ax.containers if isinstance(c, BarContainer) and c.get_label() == label]
+    return np.array([r.get_height() for r in bars])
+
+
+@pytest.mark.parametrize("metric", ["steady_state_mae_deg", "iae_deg_s", "settling_time_s"])
+def test_bars_are_the_summary_means_of_the_requested_metric(eval_dirs, tmp_path, figures, metric):
+    from quadrl.evaluation.io import read_summary, run_metric
+
+    names = ("grid_pd3", "grid_pd1", "grid_pid")
+    summaries = [eval_dirs[k] / "summary.json" for k in names]
+    plotting.plot_mae_bars(summaries, tmp_path / "mae.png", metric=metric)
+    (ax,) = figures[0].axes
+    for path in summaries:
+        s = read_summary(path)
+        v = run_metric(s, metric)
+        finite = np.isfinite(v)
+        expected = np.array(
+            [v[finite[:, a], a].mean() if finite[:, a].any() else 0.0 for a in range(3)]
+        )
+        np.testing.assert_allclose(_bar_heights(ax, s["controller"]), expected, rtol=1e-12)
+
+
+def test_error_vs_arm_length_plots_the_summed_iae_per_arm_length(eval_dirs, tmp_path, figures):
+    from quadrl.evaluation.io import read_summary, run_metric
+
+    summaries = [eval_dirs[k] / "summary.json" for k in ("grid_pd3", "grid_pid")]
+    plotting.plot_error_vs_arm_length(summaries, tmp_path / "arm.png")
+    (ax,) = figures[0].axes
+    lines = [ln for ln in ax.get_lines() if ln.get_marker() == "o"]
+    assert len(lines) == 2
+    for line, path in zip(lines, summaries, strict=True):
+        s = read_summary(path)
+        arm, total = run_metric(s, "arm_length"), run_metric(s, "iae_deg_s").sum(axis=1)
+        np.testing.assert_array_equal(line.get_xdata(), [0.1, 0.5, 1.0])
+        expected = [total[arm == a].mean() for a in (0.1, 0.5, 1.0)]
+        np.testing.assert_allclose(line.get_ydata(), expected, rtol=1e-12)
+
+
 def test_attitude_responses_from_npz(eval_dirs, tmp_path):
     files = [eval_dirs[k] / "trajectories.npz" for k in ("track_pd3", "track_pid", "grid_pd1")]
     out = plotting.plot_attitude_responses(files, tmp_path / "resp.png", title="Fig. 8")

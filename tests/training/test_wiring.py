@@ -126,7 +126,9 @@ def _eq12(alpha: float, j_is: float, target: float, k: float, low: float, high: 
 
 def test_alpha_is_follows_eq12_from_the_previous_value_and_j_is(compose_cfg, recorder, tmp_path):
     typed, container, _ = prepare(
-        compose_cfg(*SMALL, "algo=ppo_dwc", "collector.total_frames=3072", "algo.dwc.is_target=1e-4")
+        compose_cfg(
+            *SMALL, "algo=ppo_dwc", "collector.total_frames=3072", "algo.dwc.is_target=1e-4"
+        )
     )
     result = train(typed, tmp_path, container)
     d = typed.algo.dwc
@@ -141,7 +143,9 @@ def test_alpha_is_follows_eq12_from_the_previous_value_and_j_is(compose_cfg, rec
         # ... and the history's J_IS is the mean over those calls
         j_is = sum(float(c.out["J_IS"]) for c in calls) / len(calls)
         assert row["J_IS"] == pytest.approx(j_is, rel=1e-6)
-        expected = _eq12(prev, row["J_IS"], d.is_target, d.is_factor, d.alpha_is_min, d.alpha_is_max)
+        expected = _eq12(
+            prev, row["J_IS"], d.is_target, d.is_factor, d.alpha_is_min, d.alpha_is_max
+        )
         assert row["alpha_is"] == expected, (i, prev, row["J_IS"])
         prev = expected
     assert len(set(alphas)) > 1, f"alpha_IS never moved ({alphas}): the test checks nothing"
