@@ -16,7 +16,7 @@ noise. Here every mutant says what bug it models, so a survivor is a finding.
 
 Usage (from the repository root; ``docs/testing.md`` has the latest results)::
 
-    nice -n 5 python tools/mutate.py                 # all mutants
+    nice -n 5 python tools/mutate.py --jobs 2        # all mutants
     python tools/mutate.py --list                    # ids, modules, tests
     python tools/mutate.py --only loop-gae-swap env-reward-sign
     python tools/mutate.py --module quadrl/envs --markdown results.md
@@ -26,11 +26,13 @@ from __future__ import annotations
 
 import argparse
 import os
+import queue
 import shutil
 import subprocess
 import sys
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -50,10 +52,19 @@ class Mutant:
     why: str
 
 
-DYN = ("tests/dynamics", "tests/envs")
-ENV = ("tests/envs", "tests/training/test_wiring.py")
-SAS = ("tests/transforms", "tests/controllers", "tests/evaluation/test_eval_known_controllers.py")
-CTRL = ("tests/controllers", "tests/transforms", "tests/properties")
+# The tests each mutant runs, most targeted first (-x stops at the first failure). Tests
+# that shell out to a whole study or script (test_reproduce_quick, test_eval_script) are
+# left out: minutes each on 2 cores, and what they check is covered by in-process tests.
+PROPS = "tests/properties"
+DYN = ("tests/dynamics", PROPS)
+ENV = ("tests/envs", PROPS, "tests/training/test_wiring.py")
+SAS = (
+    "tests/transforms",
+    "tests/controllers/test_pd.py",
+    PROPS,
+    "tests/evaluation/test_eval_known_controllers.py",
+)
+CTRL = ("tests/controllers", PROPS, "tests/transforms")
 OBJ = ("tests/objectives", "tests/training/test_wiring.py")
 LOOP = (
     "tests/training/test_wiring.py",
@@ -64,11 +75,18 @@ EVAL = (
     "tests/evaluation/test_eval_known_controllers.py",
     "tests/evaluation/test_eval_rollout.py",
     "tests/evaluation/test_eval_scenarios.py",
-    "tests/evaluation/test_eval_script.py",
 )
-METRICS = ("tests/evaluation/test_eval_metrics.py", "tests/evaluation/test_eval_rollout.py")
-REPRO = ("tests/reproduce",)
-PLOT = ("tests/plotting",)
+METRICS = (
+    "tests/evaluation/test_metric_edges.py",
+    "tests/evaluation/test_eval_metrics.py",
+    "tests/evaluation/test_eval_rollout.py",
+)
+REPRO = (
+    "tests/reproduce/test_verdict_edges.py",
+    "tests/reproduce/test_stats.py",
+    "tests/reproduce/test_claims_report.py",
+)
+PLOT = ("tests/plotting/test_plotting.py",)
 
 M = "quadrl/dynamics/model.py"
 E = "quadrl/envs/attitude.py"
@@ -670,41 +688,58 @@ def _pytest(root: Path, tests: list[str], timeout: float) -> tuple[str, float, s
     return status, time.perf_counter() - t0, failed
 
 
-def run(mutants: list[Mutant], timeout: float, baseline: bool) -> list[dict[str, object]]:
-    rows: list[dict[str, object]] = []
+def _one(m: Mutant, root: Path, timeout: float) -> dict[str, object]:
+    target = root / m.path
+    original = target.read_text()
+    count = original.count(m.old)
+    if count != 1:
+        row: dict[str, object] = {
+            "id": m.id,
+            "status": "stale",
+            "seconds": 0.0,
+            "by": f"old text found {count}x",
+        }
+    else:
+        target.write_text(original.replace(m.old, m.new))
+        try:
+            status, secs, failed = _pytest(root, _existing(m.tests, root), timeout)
+        finally:
+            target.write_text(original)
+        row = {"id": m.id, "status": status, "seconds": round(secs, 1), "by": failed}
+    row |= {"module": m.path, "why": m.why}
+    print(f"{row['status']:9s} {m.id:30s} {row['seconds']:6.1f} s  {row['by']}", flush=True)
+    return row
+
+
+def run(
+    mutants: list[Mutant], timeout: float, baseline: bool, jobs: int = 1
+) -> list[dict[str, object]]:
+    """Each mutant in a scratch copy of the repository (one copy per worker)."""
     with tempfile.TemporaryDirectory(prefix="quadrl-mutate-") as tmp:
-        root = Path(tmp)
-        _copy_repo(root)
+        roots: queue.Queue[Path] = queue.Queue()
+        for j in range(max(1, jobs)):
+            root = Path(tmp) / f"w{j}"
+            root.mkdir()
+            _copy_repo(root)
+            roots.put(root)
         if baseline:
-            tests = sorted({t for m in mutants for t in _existing(m.tests, root)})
+            root = roots.get()
+            tests = list(dict.fromkeys(t for m in mutants for t in _existing(m.tests, root)))
             status, secs, failed = _pytest(root, tests, timeout * 4)
-            print(
-                f"baseline ({len(tests)} test paths): {status} in {secs:.0f} s {failed}", flush=True
-            )
+            print(f"baseline ({len(tests)} test paths): {status} in {secs:.0f} s {failed}")
+            roots.put(root)
             if status != "survived":
                 raise SystemExit("the unmutated tests do not pass: fix them first")
-        for m in mutants:
-            target = root / m.path
-            original = target.read_text()
-            count = original.count(m.old)
-            if count != 1:
-                row = {
-                    "id": m.id,
-                    "status": "stale",
-                    "seconds": 0.0,
-                    "by": f"old text found {count}x",
-                }
-            else:
-                target.write_text(original.replace(m.old, m.new))
-                try:
-                    status, secs, failed = _pytest(root, _existing(m.tests, root), timeout)
-                finally:
-                    target.write_text(original)
-                row = {"id": m.id, "status": status, "seconds": round(secs, 1), "by": failed}
-            row |= {"module": m.path, "why": m.why}
-            rows.append(row)
-            print(f"{row['status']:9s} {m.id:30s} {row['seconds']:6.1f} s  {row['by']}", flush=True)
-    return rows
+
+        def work(m: Mutant) -> dict[str, object]:
+            root = roots.get()
+            try:
+                return _one(m, root, timeout)
+            finally:
+                roots.put(root)
+
+        with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
+            return list(pool.map(work, mutants))
 
 
 def markdown(rows: list[dict[str, object]]) -> str:
@@ -731,6 +766,7 @@ def main() -> None:
     ap.add_argument("--list", action="store_true", help="list the mutants and exit")
     ap.add_argument("--timeout", type=float, default=600.0, help="seconds per mutant")
     ap.add_argument("--no-baseline", action="store_true", help="skip the unmutated run")
+    ap.add_argument("--jobs", type=int, default=1, help="mutants tested side by side")
     ap.add_argument("--markdown", type=Path, help="write the results table here")
     args = ap.parse_args()
     mutants = list(MUTANTS)
@@ -745,7 +781,7 @@ def main() -> None:
         for m in mutants:
             print(f"{m.id:30s} {m.path:36s} {' '.join(m.tests)}\n    {m.why}")
         return
-    rows = run(mutants, args.timeout, not args.no_baseline)
+    rows = run(mutants, args.timeout, not args.no_baseline, args.jobs)
     text = markdown(rows)
     if args.markdown:
         args.markdown.write_text(text)

@@ -72,6 +72,7 @@ class Recording:
     critics: list[torch.nn.Module] = field(default_factory=list)
     calls: list[LossCall] = field(default_factory=list)
     loss_module: Any = None
+    initial_loss: Any = None  # a copy of the loss module (and its networks) before training
     critic: Any = None
 
     def calls_of(self, iteration: int) -> list[LossCall]:
@@ -86,6 +87,7 @@ def record_training(monkeypatch) -> Recording:
     def recording_make_loss(algo, actor, critic):
         module = make_loss(algo, actor, critic)
         rec.loss_module, rec.critic = module, critic
+        rec.initial_loss = copy.deepcopy(module)
 
         def pre(mod, args):
             alpha = getattr(mod, "alpha_is", None)

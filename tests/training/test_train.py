@@ -20,11 +20,18 @@ def _mean(rows, key, part):
     return sum(vals[:k]) / k if part == "first" else sum(vals[-k:]) / k
 
 
+# Least improvement of the mean return over the last quarter of the iterations against
+# the first quarter, as a fraction of |first|: 0.6x the smallest improvement measured over
+# seeds 0-4 (tools/learning_margins.py; docs/testing.md has the numbers: PPO 0.74-0.77,
+# PPO-DWC 0.18-0.64, PPO-PD 0.18-0.22, PPO-DWC-PD 0.17-0.22 of |first|).
+MIN_GAIN = {"ppo": 0.45, "ppo_dwc": 0.1, "ppo_pd": 0.1, "ppo_dwc_pd": 0.1}
+
+
 @pytest.mark.parametrize("algo", ["ppo", "ppo_dwc", "ppo_pd", "ppo_dwc_pd"])
 def test_short_training_improves_every_variant(compose_cfg, tiny, tmp_path, algo):
     # Small but real: 64 envs with 1 s episodes, 80 iterations. Without SAS the policy must
     # learn to stop crashing (episodes get longer); with SAS it must improve on the PD law
-    # it starts from (return goes up). Measured margins are several times these thresholds.
+    # it starts from (return goes up).
     cfg = compose_cfg(
         *tiny,
         f"algo={algo}",
@@ -38,11 +45,19 @@ def test_short_training_improves_every_variant(compose_cfg, tiny, tmp_path, algo
     h = result.history
     assert result.frames == 163840
     first, last = _mean(h, "return_mean", "first"), _mean(h, "return_mean", "last")
-    assert last > first + 0.1 * abs(first), (first, last)
+    assert last > first + MIN_GAIN[algo] * abs(first), (first, last)
     if "pd" not in algo:
         assert _mean(h, "crash_fraction", "last") < _mean(h, "crash_fraction", "first")
     if "dwc" in algo:
-        assert all("alpha_is" in r and "zero_grad_fraction_dwc" in r for r in h)
+        # alpha_IS moves by Eq. 12 (x2, /2 or unchanged within its bounds) and does move
+        # over 80 iterations; a loop that never applies Eq. 12 reports alpha_IS_init forever
+        d = typed.algo.dwc
+        alphas = [d.alpha_is_init] + [r["alpha_is"] for r in h]
+        lo, hi = d.alpha_is_min, d.alpha_is_max
+        for a, b in zip(alphas, alphas[1:], strict=False):
+            assert b in {min(max(f * a, lo), hi) for f in (0.5, 1.0, 2.0)}, (a, b)
+        assert len(set(alphas)) > 1, alphas
+        assert all(0.0 <= r["zero_grad_fraction_dwc"] <= 1.0 for r in h)
     assert (tmp_path / "checkpoint.pt").is_file()
     assert (tmp_path / "logs" / "train" / "scalars" / "return_mean.csv").is_file()
     loaded = load_policy(tmp_path)

@@ -150,3 +150,40 @@ def test_alpha_is_follows_eq12_from_the_previous_value_and_j_is(compose_cfg, rec
         prev = expected
     assert len(set(alphas)) > 1, f"alpha_IS never moved ({alphas}): the test checks nothing"
     assert float(recorder.loss_module.alpha_is) == alphas[-1]
+
+
+def test_the_update_is_adams_step_on_the_clipped_gradient_of_every_loss_term(
+    compose_cfg, recorder, tmp_path
+):
+    # one iteration, one minibatch, one epoch: the loop makes exactly one optimiser step.
+    # Reference: the loss module as it was before training, on the minibatch the loop
+    # handed it, summing every loss_* term (objective, critic, entropy, IS), the gradient
+    # clipped to optim.max_grad_norm and one torch Adam step at the configured lr. A tiny
+    # max_grad_norm puts the clipped gradient below Adam's eps, so the step size shows
+    # whether the clip was applied.
+    overrides = [
+        *SMALL,
+        "algo=ppo_dwc_pd",
+        "collector.total_frames=512",
+        "algo.num_epochs=1",
+        "algo.num_minibatches=1",
+        "optim.max_grad_norm=1e-6",
+    ]
+    typed, container, _ = prepare(compose_cfg(*overrides))
+    train(typed, tmp_path, container)
+    (call,) = recorder.calls
+    ref = recorder.initial_loss
+    before = {k: v.detach().clone() for k, v in ref.named_parameters()}
+    out = ref(call.td.clone())
+    terms = sorted(k for k in out.keys() if k.startswith("loss_"))  # noqa: SIM118 (a TensorDict)
+    assert terms == ["loss_critic", "loss_entropy", "loss_is", "loss_objective"]
+    params = list(ref.parameters())
+    optim = torch.optim.Adam(params, lr=typed.optim.lr, eps=typed.optim.eps)
+    sum(out[k] for k in terms).backward()
+    torch.nn.utils.clip_grad_norm_(params, typed.optim.max_grad_norm)
+    optim.step()
+    trained = dict(recorder.loss_module.named_parameters())
+    for name, p in ref.named_parameters():
+        torch.testing.assert_close(trained[name], p, rtol=0, atol=1e-9, msg=name)
+    # and the step is not nothing: every weight matrix moved
+    assert all(bool((p != before[n]).any()) for n, p in ref.named_parameters() if p.ndim == 2)
