@@ -21,9 +21,9 @@ def _mean(rows, key, part):
 
 
 # Least improvement of the mean return over the last quarter of the iterations against
-# the first quarter, as a fraction of |first|: 0.6x the smallest improvement measured over
-# seeds 0-4 (tools/learning_margins.py; docs/testing.md has the numbers: PPO 0.74-0.77,
-# PPO-DWC 0.18-0.64, PPO-PD 0.18-0.22, PPO-DWC-PD 0.17-0.22 of |first|).
+# the first quarter, as a fraction of |first|: about 0.6x the smallest improvement
+# measured over seeds 0-4 (tools/learning_margins.py; docs/testing.md has the numbers:
+# PPO 0.744-0.768, PPO-DWC 0.178-0.638, PPO-PD 0.175-0.222, PPO-DWC-PD 0.165-0.217).
 MIN_GAIN = {"ppo": 0.45, "ppo_dwc": 0.1, "ppo_pd": 0.1, "ppo_dwc_pd": 0.1}
 
 
