@@ -66,11 +66,9 @@ SAS = (
 )
 CTRL = ("tests/controllers", PROPS, "tests/transforms")
 OBJ = ("tests/objectives", "tests/training/test_wiring.py")
-LOOP = (
-    "tests/training/test_wiring.py",
-    "tests/training/test_resume.py",
-    "tests/training/test_train.py",
-)
+# the learning tests (test_train.py, minutes each on a loaded machine) are the last net;
+# every loop mutant below has a deterministic test in these two files
+LOOP = ("tests/training/test_wiring.py", "tests/training/test_resume.py")
 EVAL = (
     "tests/evaluation/test_eval_known_controllers.py",
     "tests/evaluation/test_eval_rollout.py",

@@ -187,3 +187,32 @@ def test_the_update_is_adams_step_on_the_clipped_gradient_of_every_loss_term(
         torch.testing.assert_close(trained[name], p, rtol=0, atol=1e-9, msg=name)
     # and the step is not nothing: every weight matrix moved
     assert all(bool((p != before[n]).any()) for n, p in ref.named_parameters() if p.ndim == 2)
+
+
+def test_episode_window_keeps_the_most_recent_episodes_in_time_order():
+    # 2 envs x 4 steps; episodes end (time, env): (0, 1) R=1, (1, 0) R=2, (2, 1) R=3,
+    # (3, 0) R=4, (3, 1) R=5. A window of 3 keeps the last three to end: 3, 4, 5.
+    from tensordict import TensorDict
+
+    from quadrl.training.loop import EpisodeWindow
+
+    done = torch.zeros(2, 4, 1, dtype=torch.bool)
+    reward = torch.zeros(2, 4, 1)
+    for ret, (t, env) in enumerate([(0, 1), (1, 0), (2, 1), (3, 0), (3, 1)], start=1):
+        done[env, t] = True
+        reward[env, t] = float(ret)
+    nxt = {
+        "done": done,
+        "terminated": done & (reward > 3.5),  # the last two crashed
+        "episode_reward": reward,
+        "step_count": torch.full((2, 4, 1), 7),
+    }
+    batch = TensorDict({"next": nxt}, batch_size=[2, 4])
+    window = EpisodeWindow(3)
+    assert window.add(batch) == 5
+    assert window.returns.tolist() == [3.0, 4.0, 5.0]
+    assert window.stats() == {
+        "return_mean": 4.0,
+        "episode_length_mean": 7.0,
+        "crash_fraction": pytest.approx(2 / 3),
+    }
