@@ -58,7 +58,7 @@ def assert_same_state(a: object, b: object, where: str = "") -> None:
         assert isinstance(b, torch.Tensor) and torch.equal(a, b), where
     elif isinstance(a, dict) or hasattr(a, "keys"):
         assert set(a.keys()) == set(b.keys()), where  # type: ignore[union-attr]
-        for k in a:  # type: ignore[union-attr]
+        for k in list(a.keys()):  # a TensorDict iterates over its batch, not its keys
             assert_same_state(a[k], b[k], f"{where}/{k}")  # type: ignore[index]
     elif isinstance(a, list | tuple):
         assert len(a) == len(b), where  # type: ignore[arg-type]
