@@ -84,7 +84,7 @@ REPRO = (
     "tests/reproduce/test_stats.py",
     "tests/reproduce/test_claims_report.py",
 )
-PLOT = ("tests/plotting/test_plotting.py",)
+PLOT = ("tests/plotting/test_plotting.py", "tests/plotting/test_plotted_data.py")
 
 M = "quadrl/dynamics/model.py"
 E = "quadrl/envs/attitude.py"
@@ -237,19 +237,37 @@ MUTANTS: tuple[Mutant, ...] = (
     # ---------------------------------------------------------------- SAS (Eqs. 14-15)
     Mutant(
         "sas-residual-sign",
-        T,
-        "(self.augment(tensordict) + residual)",
-        "(self.augment(tensordict) - residual)",
+        LAWS,
+        ".add_(residual).clamp_(0.0, 1.0)",
+        ".sub_(residual).clamp_(0.0, 1.0)",
         SAS,
-        "residual subtracted",
+        "residual subtracted (Eq. 14, transform and fused step alike)",
     ),
     Mutant(
         "sas-error-sign",
         T,
+        "        error = tensordict.get(keys.ATTITUDE) - tensordict.get(keys.DESIRED_ATTITUDE)\n"
+        "        applied",
+        "        error = tensordict.get(keys.DESIRED_ATTITUDE) - tensordict.get(keys.ATTITUDE)\n"
+        "        applied",
+        SAS,
+        "SAS transform's error as desired minus attitude (positive feedback)",
+    ),
+    Mutant(
+        "sas-fused-error-sign",
+        E,
         "error = tensordict.get(keys.ATTITUDE) - tensordict.get(keys.DESIRED_ATTITUDE)",
         "error = tensordict.get(keys.DESIRED_ATTITUDE) - tensordict.get(keys.ATTITUDE)",
-        SAS,
-        "SAS error as desired minus attitude (positive feedback)",
+        SAS + ENV,
+        "the env's fused SAS step with the error's sign flipped",
+    ),
+    Mutant(
+        "sas-fused-nominal-lift",
+        E,
+        "lift = self.total_lift if self._sas_lift is None else self._sas_lift",
+        "lift = 2.0 if self._sas_lift is None else self._sas_lift",
+        SAS + ENV,
+        "the fused SAS step uses the nominal lift, not the env's (per-env) airframe",
     ),
     Mutant(
         "sas-spec-one-sided",
@@ -261,11 +279,11 @@ MUTANTS: tuple[Mutant, ...] = (
     ),
     Mutant(
         "sas-no-clip",
-        T,
-        "applied = (self.augment(tensordict) + residual).clamp(0.0, 1.0)",
-        "applied = self.augment(tensordict) + residual",
+        LAWS,
+        ".add_(residual).clamp_(0.0, 1.0)",
+        ".add_(residual)",
         SAS,
-        "applied throttle not clipped (Eq. 14's clip)",
+        "applied throttle not clipped by the SAS (Eq. 14's clip)",
     ),
     # ---------------------------------------------------------------- PD law, mixer, PID
     Mutant(
@@ -377,8 +395,8 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         "loop-gae-swap",
         L,
-        "gamma=cfg.algo.gamma, lmbda=cfg.algo.lmbda",
-        "gamma=cfg.algo.lmbda, lmbda=cfg.algo.gamma",
+        "gamma=cfg.algo.gamma,\n        lmbda=cfg.algo.lmbda,",
+        "gamma=cfg.algo.lmbda,\n        lmbda=cfg.algo.gamma,",
         LOOP,
         "issue 15's example: GAE with gamma and lambda swapped",
     ),
@@ -621,16 +639,16 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         "plot-bars-median",
         BARS,
-        "mean = np.where(n > 0, np.where(finite, v, 0).sum(axis=0) / np.maximum(n, 1), 0.0)",
-        "mean = np.where(n > 0, np.nanmedian(np.where(finite, v, np.nan), axis=0), 0.0)",
+        'mean = float(fin.mean()) if fin.size else float("nan")',
+        'mean = float(np.median(fin)) if fin.size else float("nan")',
         PLOT,
         "bars show the median, not the mean",
     ),
     Mutant(
         "plot-response-axis",
         RESP,
-        "y = np.where(alive, t.attitude_deg[i, :, a], np.nan)",
-        "y = np.where(alive, t.attitude_deg[i, :, (a + 1) % 3], np.nan)",
+        "return np.where(t.alive[run], t.attitude_deg[run, :, axis], np.nan)",
+        "return np.where(t.alive[run], t.attitude_deg[run, :, (axis + 1) % 3], np.nan)",
         PLOT,
         "each panel plots the next axis's angle",
     ),
@@ -659,7 +677,7 @@ def _copy_repo(dest: Path) -> None:
 
 
 def _existing(paths: tuple[str, ...], root: Path) -> list[str]:
-    return [p for p in paths if (root / p).exists()]
+    return [p for p in dict.fromkeys(paths) if (root / p).exists()]
 
 
 def _pytest(root: Path, tests: list[str], timeout: float) -> tuple[str, float, str]:

@@ -89,29 +89,46 @@ def test_each_response_panel_plots_that_axis_of_the_trajectories(eval_dirs, tmp_
         np.testing.assert_array_equal(target.get_ydata(), t.desired_deg[0, :, a])
 
 
-def _bar_heights(ax, label: str) -> np.ndarray:
-    from matplotlib.container import BarContainer
-
-    (bars,) = [c for c in ax.containers if isinstance(c, BarContainer) and c.get_label() == label]
-    return np.array([r.get_height() for r in bars])
-
-
 @pytest.mark.parametrize("metric", ["steady_state_mae_deg", "iae_deg_s", "settling_time_s"])
 def test_bars_are_the_summary_means_of_the_requested_metric(eval_dirs, tmp_path, figures, metric):
+    # the grid has 6 conditions (3 arm lengths x 2 starts), one run each: one panel per
+    # axis, one bar per condition and summary, height = mean of the finite values of that
+    # condition's runs (0 where none is finite)
+    from matplotlib.container import BarContainer
+
     from quadrl.evaluation.io import read_summary, run_metric
 
-    names = ("grid_pd3", "grid_pd1", "grid_pid")
-    summaries = [eval_dirs[k] / "summary.json" for k in names]
-    plotting.plot_mae_bars(summaries, tmp_path / "mae.png", metric=metric)
-    (ax,) = figures[0].axes
-    for path in summaries:
-        s = read_summary(path)
-        v = run_metric(s, metric)
-        finite = np.isfinite(v)
-        expected = np.array(
-            [v[finite[:, a], a].mean() if finite[:, a].any() else 0.0 for a in range(3)]
+    summaries = [read_summary(eval_dirs[k] / "summary.json") for k in ("grid_pd3", "grid_pd1")]
+    plotting.plot_mae_bars(
+        [eval_dirs[k] / "summary.json" for k in ("grid_pd3", "grid_pd1")],
+        tmp_path / "mae.png",
+        metric=metric,
+    )
+    conds = list(
+        dict.fromkeys(
+            (float(a), tuple(float(x) for x in st))
+            for s in summaries
+            for a, st in zip(
+                run_metric(s, "arm_length"), run_metric(s, "initial_attitude_deg"), strict=True
+            )
         )
-        np.testing.assert_allclose(_bar_heights(ax, s["controller"]), expected, rtol=1e-12)
+    )
+    assert len(conds) == 6
+    panels = figures[0].axes
+    assert len(panels) == 3
+    for axis, ax in enumerate(panels):
+        groups = [c for c in ax.containers if isinstance(c, BarContainer) and len(c) == 6]
+        assert len(groups) == len(summaries)
+        for bars, s in zip(groups, summaries, strict=True):
+            v = run_metric(s, metric)[:, axis]
+            arm, start = run_metric(s, "arm_length"), run_metric(s, "initial_attitude_deg")
+            expected = []
+            for a, st in conds:
+                sel = (arm == a) & (start == np.array(st)).all(axis=1)
+                fin = v[sel][np.isfinite(v[sel])]
+                expected.append(fin.mean() if fin.size else 0.0)
+            heights = [r.get_height() for r in bars]
+            np.testing.assert_allclose(heights, expected, rtol=1e-12, err_msg=f"axis {axis}")
 
 
 def test_error_vs_arm_length_plots_the_summed_iae_per_arm_length(eval_dirs, tmp_path, figures):
