@@ -391,6 +391,22 @@ MUTANTS: tuple[Mutant, ...] = (
         OBJ,
         "J_IS over reused off-policy samples too",
     ),
+    Mutant(
+        "lean-critic-coeff",
+        "quadrl/objectives/lean.py",
+        "loss_value = self.critic_coeff * loss_value",
+        "loss_value = loss_value",
+        OBJ,
+        "lean critic loss not weighted by critic_coeff",
+    ),
+    Mutant(
+        "lean-critic-target",
+        "quadrl/objectives/lean.py",
+        "target_return = tensordict.get(self.tensor_keys.value_target, None)",
+        "target_return = tensordict.get(self.tensor_keys.value, None)",
+        OBJ,
+        "lean critic regresses on the stored value instead of the value target",
+    ),
     # ---------------------------------------------------------------- training loop's update
     Mutant(
         "loop-gae-swap",
