@@ -126,3 +126,15 @@ def test_end_of_training_scores_the_policy_on_the_training_airframe(checkpoint_w
         assert json.dumps(baseline, sort_keys=True) == json.dumps(expected, sort_keys=True)
         assert policy["aggregate"] == baseline["aggregate"], name
         assert baseline["aggregate"] != nominal["aggregate"], name
+
+
+def test_control_effort_is_measured_from_the_airframes_hover_throttle():
+    # hover = total_lift / 4 of the evaluated airframe (here 2.2 / 4 = 0.55, not Table 2's
+    # 0.5); the effort is the mean squared deviation of the applied throttles from it
+    env_cfg = EnvConfig(params=ParamsConfig(total_lift=2.2))
+    res = evaluate(PD3, SCENARIOS["worst_case"], env_cfg)
+    t = res.trajectories
+    np.testing.assert_allclose(t.hover_throttle, 0.55, rtol=1e-6)
+    assert t.alive.all()
+    expected = ((t.applied_action - 0.55) ** 2).mean(axis=(1, 2))
+    np.testing.assert_allclose(res.metrics["control_effort"], expected, rtol=1e-6)
