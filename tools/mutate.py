@@ -419,8 +419,8 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         "loop-alpha-key",
         L,
-        '"J_IS" in stats',
-        '"J_is" in stats',
+        'math.isfinite(stats.get("J_IS", math.nan))',
+        'math.isfinite(stats.get("J_is", math.nan))',
         LOOP,
         "issue 15's example: alpha_IS never updated (key typo)",
     ),
@@ -434,9 +434,9 @@ MUTANTS: tuple[Mutant, ...] = (
     ),
     Mutant(
         "loop-lr-anneal",
-        L,
-        "(1.0 - iteration / n_iters)",
-        "(1.0 - (iteration + 1) / n_iters)",
+        "quadrl/training/schedule.py",
+        "(1.0 - (iteration - self.anchor_iter) / span)",
+        "(1.0 - (iteration + 1 - self.anchor_iter) / span)",
         LOOP,
         "learning-rate schedule one iteration ahead (last iteration at lr 0)",
     ),
