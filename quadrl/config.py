@@ -133,6 +133,78 @@ class ParamsConfig:
     substeps: int = doc(
         1, help="integration sub-steps per control step", valid="int >= 1", source="decision 5"
     )
+    # actuator, sensor and disturbance models (quadrl.dynamics.NonidealParams); 0 = off
+    motor_tau_rise: float = doc(
+        0.0,
+        help="time constant of the first-order rotor-speed lag while the rotor speeds up; "
+        "0 = no lag (the paper)",
+        unit="s",
+        valid=">= 0",
+        source="quadrl (docs/robust.md)",
+    )
+    motor_tau_fall: float = doc(
+        0.0,
+        help="rotor-speed lag time constant while the rotor slows down; 0 = no lag",
+        unit="s",
+        valid=">= 0",
+        source="quadrl (docs/robust.md)",
+    )
+    command_delay: int = doc(
+        0,
+        help="whole control steps between a command and its application",
+        unit="steps",
+        valid="int >= 0",
+        source="quadrl (docs/robust.md)",
+    )
+    noise_attitude_deg: float = doc(
+        0.0,
+        help="std of the white noise on the observed attitude",
+        unit="deg",
+        valid=">= 0",
+        source="quadrl (docs/robust.md)",
+    )
+    noise_rates_deg: float = doc(
+        0.0,
+        help="std of the white noise on the observed rates",
+        unit="deg/s",
+        valid=">= 0",
+        source="quadrl (docs/robust.md)",
+    )
+    bias_attitude_deg: float = doc(
+        0.0,
+        help="per-episode attitude bias, uniform in +-this per axis",
+        unit="deg",
+        valid=">= 0",
+        source="quadrl (docs/robust.md)",
+    )
+    bias_rates_deg: float = doc(
+        0.0,
+        help="per-episode rate bias, uniform in +-this per axis",
+        unit="deg/s",
+        valid=">= 0",
+        source="quadrl (docs/robust.md)",
+    )
+    disturbance_torque: float = doc(
+        0.0,
+        help="constant external torque per episode, uniform in +-this x the control "
+        "authority per axis",
+        unit="fraction",
+        valid=">= 0",
+        source="quadrl (docs/robust.md)",
+    )
+    impulse_prob: float = doc(
+        0.0,
+        help="probability per env and step of a one-step torque impulse",
+        valid="[0, 1]",
+        source="quadrl (docs/robust.md)",
+    )
+    impulse_torque: float = doc(
+        0.0,
+        help="impulse torque, uniform in +-this x the control authority per axis",
+        unit="fraction",
+        valid=">= 0",
+        source="quadrl (docs/robust.md)",
+    )
 
     def __post_init__(self) -> None:
         # the dynamics' own checks (one definition of each bound), reported by config key
@@ -239,6 +311,45 @@ class EnvConfig:
         valid="null or [low, high], 0 < low <= high",
         source="quadrl",
     )
+    distributions: dict[str, dict[str, Any]] = doc(
+        factory=dict,
+        help="named domain-randomisation distributions {name: {field: [low, high] or "
+        "[low, high, log_uniform]}} over env.params fields (physical and actuator/sensor)",
+        valid="fields of env.params except dt, limits, integrator, substeps; low <= high",
+        source="quadrl (docs/robust.md)",
+    )
+    randomize: str | None = doc(
+        None,
+        help="the distribution each env draws from at every reset; null = none",
+        valid="null or a key of env.distributions",
+        source="quadrl (docs/robust.md)",
+    )
+    observe_action: bool = doc(
+        False,
+        help="append the commanded throttle (2 a - 1) to the observation",
+        valid="true, false",
+        source="quadrl (docs/robust.md)",
+    )
+    history: int = doc(
+        1,
+        help="observation frames stacked by TorchRL's CatFrames (1 = the current one only)",
+        unit="frames",
+        valid="int >= 1",
+        source="quadrl (docs/robust.md)",
+    )
+    action_rate_penalty: float = doc(
+        0.0,
+        help="reward term -lambda sum_i |a_i(t) - a_i(t-1)| on the commanded throttles; "
+        "0 = the paper's reward (Eq. 18)",
+        valid=">= 0",
+        source="quadrl (docs/robust.md; SimpleFlight)",
+    )
+    privileged_critic: bool = doc(
+        False,
+        help="asymmetric critic: it also reads the true parameters and state ('privileged')",
+        valid="true, false",
+        source="quadrl (docs/robust.md)",
+    )
 
     def __post_init__(self) -> None:
         _require(
@@ -300,6 +411,42 @@ class EnvConfig:
                 self.termination_penalty,
                 "null or >= 0",
             )
+        _check_env_models(self)
+
+
+def _check_env_models(cfg: EnvConfig) -> None:
+    """The actuator/sensor fields, the distributions and the observation options."""
+    from quadrl.dynamics.nonideal import NonidealParams, check_value
+    from quadrl.dynamics.randomization import parse_distribution
+
+    for name in NonidealParams.fields():
+        try:
+            check_value(name, getattr(cfg.params, name))
+        except (TypeError, ValueError) as err:
+            raise ConfigError(f"env.params.{name}={getattr(cfg.params, name)!r}: {err}") from None
+    for dist_name, spec in cfg.distributions.items():
+        try:
+            parse_distribution(spec, where=f"env.distributions.{dist_name}")
+        except ValueError as err:
+            raise ConfigError(str(err)) from None
+    _require(
+        cfg.randomize is None or cfg.randomize in cfg.distributions,
+        "env.randomize",
+        cfg.randomize,
+        f"null or one of env.distributions {sorted(cfg.distributions)}",
+    )
+    _require(
+        _finite(cfg.action_rate_penalty) and cfg.action_rate_penalty >= 0,
+        "env.action_rate_penalty",
+        cfg.action_rate_penalty,
+        "a finite number >= 0",
+    )
+    _require(
+        isinstance(cfg.history, int) and not isinstance(cfg.history, bool) and cfg.history >= 1,
+        "env.history",
+        cfg.history,
+        "an int >= 1 (observation frames)",
+    )
 
 
 @dataclass

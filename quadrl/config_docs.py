@@ -61,7 +61,7 @@ def undocumented(cls: type) -> list[str]:
 
 
 def _flat(node: Any, prefix: str = "") -> dict[str, Any]:
-    if isinstance(node, dict):
+    if isinstance(node, dict) and node:  # an empty mapping (e.g. env.distributions) is a leaf
         out: dict[str, Any] = {}
         for k, v in node.items():
             out.update(_flat(v, f"{prefix}{k}."))

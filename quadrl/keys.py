@@ -31,3 +31,39 @@ stored at collection time (DWC ratios are taken against it)."""
 
 LOC = "loc"
 SCALE = "scale"
+
+# Actuator, sensor and disturbance models (quadrl.dynamics.nonideal); present only when the
+# model is on.
+COMMANDED_ACTION = "commanded_action"
+"""(*B, 4) throttle commanded on the transition into this state (before delay and lag)."""
+
+ROTOR_SPEED = "rotor_speed"
+"""(*B, 4) normalised rotor speeds ``Omega / Omega_m`` of the rotor lag, in [0, 1]."""
+
+COMMAND_BUFFER = "command_buffer"
+"""(*B, D, 4) the last D commanded throttles, most recent first (command delay)."""
+
+DISTURBANCE_TORQUE = "disturbance_torque"
+"""(*B, 3) constant external body torque of the episode in N m."""
+
+SENSOR_BIAS = "sensor_bias"
+"""(*B, 6) per-episode bias of the measured ``[attitude (rad), rates (rad/s)]``."""
+
+MEASURED_ATTITUDE = "measured_attitude"
+"""(*B, 3) attitude as the sensors report it (rad): true + bias + noise."""
+
+MEASURED_RATES = "measured_rates"
+"""(*B, 3) rates as the sensors report them (rad/s)."""
+
+PRIVILEGED = "privileged"
+"""(*B, P) privileged information for an asymmetric critic (true parameters and state);
+see :meth:`quadrl.envs.QuadrotorAttitudeEnv.privileged_layout`."""
+
+
+def measured_state(tensordict) -> tuple:
+    """``(attitude, rates)`` as the sensors report them: the measured keys when the env
+    has a sensor model on, else the true state."""
+    att = tensordict.get(MEASURED_ATTITUDE, None)
+    if att is None:
+        return tensordict.get(ATTITUDE), tensordict.get(RATES)
+    return att, tensordict.get(MEASURED_RATES)

@@ -184,11 +184,45 @@ def collection_policy(actor: ProbabilisticActor) -> TensorDictModule:
     return TensorDictSequential(actor, store)  # type: ignore[return-value]
 
 
+class ConcatInputs(nn.Module):
+    """Concatenates its inputs on the last dimension and applies ``net``."""
+
+    def __init__(self, net: nn.Module) -> None:
+        super().__init__()
+        self.net = net
+
+    def forward(self, *inputs: Tensor) -> Tensor:
+        return self.net(torch.cat(inputs, dim=-1))
+
+
 def build_critic(
-    obs_dim: int = 6, hidden: int = 64, depth: int = 2, init: str = "orthogonal"
+    obs_dim: int = 6,
+    hidden: int = 64,
+    depth: int = 2,
+    init: str = "orthogonal",
+    privileged_dim: int = 0,
 ) -> ValueOperator:
-    """State-value network ``"observation" -> "state_value"`` ``(*B, 1)``."""
+    """State-value network ``"observation" -> "state_value"`` ``(*B, 1)``.
+
+    With ``privileged_dim > 0`` the critic is asymmetric: it reads ``"observation"`` and
+    ``"privileged"`` ``(*B, privileged_dim)`` (the env's true parameters and state), which
+    the actor never sees; the value only shapes the advantages, so the deployed policy
+    needs nothing but its own observation (learning-to-fly's and OmniDrones' design).
+    """
     if init not in INITS:
         raise ValueError(f"init must be one of {INITS}, got {init!r}")
-    net = _mlp(obs_dim, 1, hidden, depth, 1.0, init)
-    return ValueOperator(net, in_keys=[keys.OBSERVATION])
+    if privileged_dim < 0:
+        raise ValueError(f"privileged_dim must be >= 0, got {privileged_dim!r}")
+    net = _mlp(obs_dim + privileged_dim, 1, hidden, depth, 1.0, init)
+    if privileged_dim == 0:
+        return ValueOperator(net, in_keys=[keys.OBSERVATION])
+    return ValueOperator(ConcatInputs(net), in_keys=[keys.OBSERVATION, keys.PRIVILEGED])
+
+
+def input_dims(env) -> tuple[int, int]:
+    """``(observation size, privileged size)`` of an env (0 where it has no
+    ``"privileged"``), read from its observation spec."""
+    spec = env.observation_spec
+    obs = int(spec[keys.OBSERVATION].shape[-1])
+    priv = int(spec[keys.PRIVILEGED].shape[-1]) if keys.PRIVILEGED in spec else 0
+    return obs, priv

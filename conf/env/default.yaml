@@ -18,6 +18,17 @@ params:
   angle_limit_deg: 45.0
   integrator: euler       # euler | rk4
   substeps: 1
+  # actuator, sensor and disturbance models (quadrl.dynamics.NonidealParams); 0 = off
+  motor_tau_rise: 0.0     # rotor-speed lag time constant while speeding up (s)
+  motor_tau_fall: 0.0     # ... while slowing down (s)
+  command_delay: 0        # control steps between a command and its application
+  noise_attitude_deg: 0.0 # std of the attitude measurement noise (deg)
+  noise_rates_deg: 0.0    # std of the rate measurement noise (deg/s)
+  bias_attitude_deg: 0.0  # per-episode attitude bias, uniform in +-this (deg)
+  bias_rates_deg: 0.0     # per-episode rate bias (deg/s)
+  disturbance_torque: 0.0 # per-episode constant torque, uniform in +-this x control authority
+  impulse_prob: 0.0       # probability per step of a torque impulse
+  impulse_torque: 0.0     # impulse torque, uniform in +-this x control authority
 alpha: 1.0                # Eq. 18
 beta: 0.01
 termination_penalty: null # null: automatic (never better to crash than to stay)
@@ -27,3 +38,9 @@ init_rate_range_deg: 0.0
 desired_attitude_deg: [0.0, 0.0, 0.0]
 desired_attitude_range_deg: null
 randomize_arm_length: null  # e.g. [0.1, 1.2] to train across airframes
+distributions: {}         # {name: {field: [low, high] or [low, high, log_uniform]}}
+randomize: null           # the distribution drawn at every reset (null: none)
+observe_action: false     # append the commanded throttle to the observation
+history: 1                # observation frames stacked (CatFrames); 1 = the current one
+privileged_critic: false  # asymmetric critic: also reads the true parameters and state
+action_rate_penalty: 0.0  # reward -= this x sum |a(t) - a(t-1)| (0: the paper's Eq. 18)

@@ -14,7 +14,8 @@ from quadrl.dynamics.params import ParamValue
 class PDController(TensorDictModuleBase):
     """PD attitude controller with the interface of a trained actor on the bare env.
 
-    Reads ``"attitude"``, ``"rates"`` and ``"desired_attitude"`` (present in every env
+    Reads ``"attitude"``, ``"rates"`` (or ``"measured_attitude"`` / ``"measured_rates"``
+    where the env has a sensor model on) and ``"desired_attitude"`` (present in every env
     tensordict, unaffected by observation normalisation) and writes ``"action"``: the
     rotor throttles ``clip(k(s), 0, 1)``, shape ``(*B, 4)``.
 
@@ -32,10 +33,11 @@ class PDController(TensorDictModuleBase):
         self.total_lift = total_lift
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        error = tensordict.get(keys.ATTITUDE) - tensordict.get(keys.DESIRED_ATTITUDE)
+        attitude, rates = keys.measured_state(tensordict)  # what the sensors report
+        error = attitude - tensordict.get(keys.DESIRED_ATTITUDE)
         lift = self.total_lift
         if isinstance(lift, torch.Tensor):
             lift = lift.to(error)
-        throttle = pd_throttle(error, tensordict.get(keys.RATES), self.gains, lift)
+        throttle = pd_throttle(error, rates, self.gains, lift)
         tensordict.set("action", throttle.clamp(0.0, 1.0))
         return tensordict

@@ -227,9 +227,8 @@ class PIDController(TensorDictModuleBase):
         self._integral = self._integral.masked_fill(mask.unsqueeze(-1), 0.0)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        attitude = tensordict.get(keys.ATTITUDE)
+        attitude, rates = keys.measured_state(tensordict)  # what the sensors report
         error = attitude - tensordict.get(keys.DESIRED_ATTITUDE)
-        rates = tensordict.get(keys.RATES)
         step_count = tensordict.get(keys.STEP_COUNT, None)
         if step_count is None:
             raise KeyError(

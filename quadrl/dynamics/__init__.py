@@ -6,10 +6,12 @@ from quadrl.dynamics.model import (
     integrate,
     step_params,
 )
+from quadrl.dynamics.nonideal import NonidealParams
 from quadrl.dynamics.params import QuadrotorParams
 
 __all__ = [
     "DynamicsCoefficients",
+    "NonidealParams",
     "QuadrotorParams",
     "angular_acceleration",
     "integrate",

@@ -76,7 +76,9 @@ class DynamicsCoefficients:
         return cls(**{k: _as(v, device, dtype) for k, v in values.items()})
 
 
-def angular_acceleration(rates: Tensor, throttle: Tensor, c: DynamicsCoefficients) -> Tensor:
+def angular_acceleration(
+    rates: Tensor, throttle: Tensor, c: DynamicsCoefficients, external: Tensor | None = None
+) -> Tensor:
     """Eq. (3): angular accelerations ``(*B, 3)`` in rad/s^2.
 
     Args:
@@ -84,6 +86,9 @@ def angular_acceleration(rates: Tensor, throttle: Tensor, c: DynamicsCoefficient
             model treats Euler-angle rates as body rates).
         throttle: ``(*B, 4)`` rotor throttles in [0, 1].
         c: folded coefficients (see :class:`DynamicsCoefficients`).
+        external: optional ``(*B, 3)`` angular acceleration of an external torque
+            (rad/s^2, :func:`quadrl.dynamics.disturbances.torque_to_acceleration`), added
+            to Eq. (3).
     """
     p, q, r = rates.unbind(-1)
     a1, a2, a3, a4 = throttle.unbind(-1)
@@ -92,7 +97,8 @@ def angular_acceleration(rates: Tensor, throttle: Tensor, c: DynamicsCoefficient
     acc_p = c.roll_gain * (a4 - a2) - c.gyro_x * q * s_d - c.drag_x * p + c.cross_x * q * r
     acc_q = c.pitch_gain * (a3 - a1) + c.gyro_y * p * s_d - c.drag_y * q + c.cross_y * p * r
     acc_r = c.yaw_gain * (a1 - a2 + a3 - a4) - c.drag_z * r + c.cross_z * p * q
-    return torch.stack((acc_p, acc_q, acc_r), dim=-1)
+    acc = torch.stack((acc_p, acc_q, acc_r), dim=-1)
+    return acc if external is None else acc + external
 
 
 def integrate(
@@ -104,10 +110,13 @@ def integrate(
     rate_limit: float,
     integrator: str = "euler",
     substeps: int = 1,
+    external: Tensor | None = None,
 ) -> tuple[Tensor, Tensor]:
     """Advance the state by one control step of ``dt`` with the throttle held (Eq. 4).
 
-    The rates are clamped to ``+-rate_limit`` after every sub-step.
+    The rates are clamped to ``+-rate_limit`` after every sub-step. ``external`` is an
+    optional ``(*B, 3)`` angular acceleration (rad/s^2) held over the step (see
+    :func:`angular_acceleration`).
 
     Returns:
         ``(attitude, rates)``, each ``(*B, 3)``.
@@ -115,18 +124,18 @@ def integrate(
     h = dt / substeps
     for _ in range(substeps):
         if integrator == "euler":
-            acc = angular_acceleration(rates, throttle, c)
+            acc = angular_acceleration(rates, throttle, c, external)
             attitude = attitude + h * rates
             rates = rates + h * acc
         elif integrator == "rk4":
             # stage rates respect the clamp too, so a saturated axis turns at the limit
-            k1a, k1r = rates, angular_acceleration(rates, throttle, c)
+            k1a, k1r = rates, angular_acceleration(rates, throttle, c, external)
             r2 = (rates + 0.5 * h * k1r).clamp(-rate_limit, rate_limit)
-            k2r = angular_acceleration(r2, throttle, c)
+            k2r = angular_acceleration(r2, throttle, c, external)
             r3 = (rates + 0.5 * h * k2r).clamp(-rate_limit, rate_limit)
-            k3r = angular_acceleration(r3, throttle, c)
+            k3r = angular_acceleration(r3, throttle, c, external)
             r4 = (rates + h * k3r).clamp(-rate_limit, rate_limit)
-            k4r = angular_acceleration(r4, throttle, c)
+            k4r = angular_acceleration(r4, throttle, c, external)
             attitude = attitude + (h / 6.0) * (k1a + 2.0 * r2 + 2.0 * r3 + r4)
             rates = rates + (h / 6.0) * (k1r + 2.0 * k2r + 2.0 * k3r + k4r)
         else:

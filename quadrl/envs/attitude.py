@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -12,7 +13,12 @@ from torchrl.envs import EnvBase
 
 from quadrl import keys
 from quadrl.controllers.laws import PDGains, sas_throttle
-from quadrl.dynamics import DynamicsCoefficients, QuadrotorParams, integrate
+from quadrl.dynamics import DynamicsCoefficients, NonidealParams, QuadrotorParams, integrate
+from quadrl.dynamics.randomization import draw, parse_distribution
+from quadrl.envs.nonideal import NonidealModels
+
+PRIVILEGED_REFERENCE = {"motor_tau_rise": 0.1, "motor_tau_fall": 0.1, "command_delay": 5.0}
+"""Scales (s, s, steps) of the actuator fields in the privileged vector."""
 
 AngleSpec = float | Sequence[float] | Sequence[Sequence[float]] | torch.Tensor
 
@@ -29,6 +35,14 @@ class QuadrotorAttitudeEnv(EnvBase):
     says so. ``("next", "applied_action")`` is the throttle actually applied. Conventions
     (units, order, signs, rotor numbering and spin, Euler angles, normalisation):
     ``docs/spec.md``.
+
+    The actuator, sensor and disturbance models of :class:`~quadrl.dynamics.NonidealParams`
+    (all off by default: the paper's model) act between the command and the dynamics
+    (delay, then rotor lag), on the dynamics (external torque) and between the state and
+    the observation (bias and noise). The reward and the termination always use the true
+    state, which stays under ``"attitude"`` and ``"rates"``; with a sensor model on, the
+    measured state is under ``"measured_attitude"`` / ``"measured_rates"`` and the
+    observation is built from it.
 
     Reward (Eq. 18) on the attitude error ``e``: ``-alpha |e| - beta |rates|^2``. An episode
     terminates when any angle leaves ``+-angle_limit`` and is truncated after
@@ -53,8 +67,18 @@ class QuadrotorAttitudeEnv(EnvBase):
         desired_attitude_deg: target angles, ``(3,)`` or ``(N, 3)``.
         desired_attitude_range_deg: if set, a new target uniform in ``+-range`` at each reset
             (overrides ``desired_attitude_deg``).
-        randomize: ``{field: (low, high)}``: per-env uniform draw of physical parameters at
-            each reset of that env, e.g. ``{"arm_length": (0.2, 0.6)}``.
+        randomize: ``{field: (low, high)}`` or ``{field: (low, high, "log_uniform")}``:
+            per-env draw at each reset of that env of any physical field of ``params`` or
+            field of ``nonideal`` (:mod:`quadrl.dynamics.randomization`), e.g.
+            ``{"arm_length": (0.2, 0.6)}``.
+        nonideal: actuator, sensor and disturbance models; any field may be ``(N,)``.
+        observe_action: append the commanded throttle, centred as ``2 a - 1``, to the
+            observation (``(N, 10)``): with a history transform, an action history.
+        privileged: write ``"privileged"`` (true parameters and state, see
+            :meth:`privileged_layout`) for an asymmetric critic.
+        action_rate_penalty: weight ``lambda`` of an extra reward term
+            ``-lambda sum_i |a_i(t) - a_i(t-1)|`` on the commanded throttles (0 = the
+            paper's reward); SimpleFlight penalises action differences the same way.
         validate_actions: check shape and finiteness of every action (on CUDA the finiteness
             is recorded on the device and raised by :meth:`check_actions`: no host sync per
             step).
@@ -79,7 +103,11 @@ class QuadrotorAttitudeEnv(EnvBase):
         initial_attitude_deg: AngleSpec | None = None,
         desired_attitude_deg: AngleSpec = (0.0, 0.0, 0.0),
         desired_attitude_range_deg: float | None = None,
-        randomize: Mapping[str, tuple[float, float]] | None = None,
+        randomize: Mapping[str, Any] | None = None,
+        nonideal: NonidealParams | None = None,
+        observe_action: bool = False,
+        privileged: bool = False,
+        action_rate_penalty: float = 0.0,
         validate_actions: bool = True,
         seed: int | None = None,
         dtype: torch.dtype = torch.float32,
@@ -103,22 +131,34 @@ class QuadrotorAttitudeEnv(EnvBase):
         n = self.params.batch_size
         if n is not None and n != num_envs:
             raise ValueError(f"params hold per-env tensors of length {n}, but num_envs={num_envs}")
+        self.nonideal = nonideal if nonideal is not None else NonidealParams()
+        # every per-env value, airframe and models alike, in one dict (checkpoints save it)
         self._param_tensors = {
             name: self._per_env(getattr(self.params, name))
             for name in QuadrotorParams.physical_fields()
         }
-        self.randomize = dict(randomize or {})
-        for name, bounds in self.randomize.items():
-            if name not in self._param_tensors:
-                raise ValueError(
-                    f"randomize: unknown parameter {name!r}; expected one of "
-                    f"{QuadrotorParams.physical_fields()}"
-                )
-            low, high = (float(b) for b in bounds)
-            if not (math.isfinite(low) and math.isfinite(high) and low <= high):
-                raise ValueError(f"randomize[{name!r}] needs finite low <= high, got {bounds!r}")
-            self.params.replace(**{name: low})  # validates the range ends
-            self.params.replace(**{name: high})
+        for name in NonidealParams.fields():
+            value = self._per_env(getattr(self.nonideal, name))
+            if value.shape != (num_envs,):
+                raise ValueError(f"nonideal.{name} must be a scalar or ({num_envs},) tensor")
+            self._param_tensors[name] = value
+        self.randomize = parse_distribution(randomize)
+        highest = {
+            k: max(float(self._param_tensors[k].max()), self.randomize[k].high)
+            if k in self.randomize
+            else float(self._param_tensors[k].max())
+            for k in NonidealParams.fields()
+        }
+        self.models = NonidealModels(
+            highest,
+            num_envs,
+            self.device,
+            dtype,
+            self.params.dt,
+            track_command=isinstance(action_rate_penalty, int | float) and action_rate_penalty > 0,
+        )
+        self.observe_action = bool(observe_action)
+        self.privileged = bool(privileged)
         self._refresh_coefficients()
 
         self.init_attitude_range = self._range_rad(
@@ -153,12 +193,25 @@ class QuadrotorAttitudeEnv(EnvBase):
             + self.beta * 3.0 * self.params.rate_limit**2
         )
         self.termination_penalty = termination_penalty
+        _check_nonneg("action_rate_penalty", action_rate_penalty)
+        self.action_rate_penalty = float(action_rate_penalty)
+        # the worst step also pays the largest throttle change (each rotor 0 <-> 1)
+        self.worst_step_reward += 4.0 * self.action_rate_penalty
 
         # observation = [error, rates] * scale: normalised by the envelope and the rate limit
         self._obs_scale = torch.tensor(
             [1.0 / self.params.angle_limit] * 3 + [1.0 / self.params.rate_limit] * 3,
             dtype=dtype,
             device=self.device,
+        )
+        # the paper's model: the step skips every model hook
+        self._plain = not (
+            self.action_rate_penalty > 0
+            or self.models.actuated
+            or self.models.sensed
+            or self.models.disturbed
+            or self.observe_action
+            or self.privileged
         )
         self._generator = torch.Generator(device=self.device)
         self._set_seed(seed)
@@ -174,10 +227,14 @@ class QuadrotorAttitudeEnv(EnvBase):
         return t.expand(self.num_envs).clone() if t.ndim == 0 else t.clone()
 
     def _refresh_coefficients(self) -> None:
-        p = self.params.replace(**self._param_tensors) if self._varies() else self.params
+        physical = {k: self._param_tensors[k] for k in QuadrotorParams.physical_fields()}
+        p = self.params.replace(**physical) if self._varies() else self.params
         self.coefficients = DynamicsCoefficients.from_params(p, self.device, self.state_dtype)
         self.total_lift = self._param_tensors["total_lift"].to(self.state_dtype)
         self.arm_length = self._param_tensors["arm_length"].to(self.state_dtype)
+        self.models.refresh(self._param_tensors, self.params.replace(**physical))
+        if self.privileged:
+            self._privileged_params = self._privileged_parameters()
 
     def _varies(self) -> bool:
         return bool(self.randomize) or self.params.batch_size is not None
@@ -224,10 +281,16 @@ class QuadrotorAttitudeEnv(EnvBase):
                 keys.STEP_COUNT: Unbounded((n, 1), device=dev, dtype=torch.int64),
                 keys.APPLIED_ACTION: Bounded(0.0, 1.0, (n, 4), device=dev, dtype=dt),
                 keys.ARM_LENGTH: Unbounded((n, 1), device=dev, dtype=dt),
+                **self.models.specs(),
             },
             shape=(n,),
             device=dev,
         )
+        if self.observe_action:
+            self.observation_spec[keys.OBSERVATION] = Unbounded((n, 10), device=dev, dtype=dt)
+        if self.privileged:
+            size = len(self.privileged_layout())
+            self.observation_spec[keys.PRIVILEGED] = Unbounded((n, size), device=dev, dtype=dt)
         self.action_spec = Bounded(0.0, 1.0, (n, 4), device=dev, dtype=dt)
         self.reward_spec = Unbounded((n, 1), device=dev, dtype=dt)
         self.done_spec = Composite(
@@ -255,14 +318,7 @@ class QuadrotorAttitudeEnv(EnvBase):
         if tensordict is not None and "_reset" in tensordict.keys():  # noqa: SIM118
             mask = tensordict.get("_reset").reshape(n)
         if self.randomize:
-            for name, (low, high) in self.randomize.items():
-                u = torch.rand(
-                    n, generator=self._generator, device=self.device, dtype=self.state_dtype
-                )
-                draw = low + (high - low) * u.double()
-                cur = self._param_tensors[name]
-                self._param_tensors[name] = draw if mask is None else torch.where(mask, draw, cur)
-            self._refresh_coefficients()
+            self._redraw(mask)
         if self.initial_attitude is not None:
             attitude = self.initial_attitude.clone()
         else:
@@ -273,9 +329,11 @@ class QuadrotorAttitudeEnv(EnvBase):
         else:
             desired = self.desired_attitude.clone()
         zeros = torch.zeros(n, 1, dtype=torch.int64, device=self.device)
+        state = self.models.reset_state(self.total_lift / 4.0, self._generator)
         return TensorDict(
             {
-                **self._observe(attitude, rates, desired),
+                **state,
+                **self._observe(attitude, rates, desired, state),
                 keys.STEP_COUNT: zeros,
                 keys.APPLIED_ACTION: torch.zeros(n, 4, dtype=self.state_dtype, device=self.device),
                 "done": zeros.bool(),
@@ -287,11 +345,17 @@ class QuadrotorAttitudeEnv(EnvBase):
         )
 
     def _observe(
-        self, attitude: torch.Tensor, rates: torch.Tensor, desired: torch.Tensor
+        self,
+        attitude: torch.Tensor,
+        rates: torch.Tensor,
+        desired: torch.Tensor,
+        state: dict[str, torch.Tensor],
     ) -> dict[str, torch.Tensor]:
-        obs = torch.cat((attitude - desired, rates), dim=-1) * self._obs_scale
+        """The reset's observation entries (``state``: the models' fresh state)."""
+        hover = (self.total_lift / 4.0).unsqueeze(-1).expand(self.num_envs, 4)
+        out = self._sense(attitude, rates, desired, state, hover)
         return {
-            keys.OBSERVATION: obs,
+            **out,
             keys.ATTITUDE: attitude,
             keys.RATES: rates,
             keys.DESIRED_ATTITUDE: desired,
@@ -330,6 +394,81 @@ class QuadrotorAttitudeEnv(EnvBase):
         """The gains of the SAS law applied inside the step (:meth:`fuse_sas`), or None."""
         return self._sas_gains
 
+    # ------------------------------------------------------------------ models
+    def _redraw(self, mask: torch.Tensor | None) -> None:
+        """New per-env values of the randomised fields for the envs in ``mask`` (all if
+        None); the other envs keep theirs."""
+        for name, r in self.randomize.items():
+            value = draw(name, r, self.num_envs, self._generator, self.device)
+            cur = self._param_tensors[name]
+            self._param_tensors[name] = value if mask is None else torch.where(mask, value, cur)
+        self._refresh_coefficients()
+
+    def _sense(
+        self,
+        attitude: torch.Tensor,
+        rates: torch.Tensor,
+        desired: torch.Tensor,
+        state: Mapping[str, torch.Tensor],
+        command: torch.Tensor,
+    ) -> dict[str, torch.Tensor]:
+        """Observation (and measured state, privileged vector) of the true state, with the
+        sensor models of ``state`` (a tensordict or dict holding their keys) and the
+        commanded throttle ``command`` ``(N, 4)``."""
+        out: dict[str, torch.Tensor] = {}
+        if self.models.sensed:
+            m_att, m_rates = self.models.measure(attitude, rates, state, self._generator)
+            out[keys.MEASURED_ATTITUDE], out[keys.MEASURED_RATES] = m_att, m_rates
+        else:
+            m_att, m_rates = attitude, rates
+        obs = torch.cat((m_att - desired, m_rates), dim=-1).mul_(self._obs_scale)
+        if self.observe_action:
+            obs = torch.cat((obs, 2.0 * command - 1.0), dim=-1)
+        out[keys.OBSERVATION] = obs
+        if self.privileged:
+            out[keys.PRIVILEGED] = self._privileged_vector(attitude - desired, rates, state)
+        return out
+
+    def privileged_layout(self) -> list[str]:
+        """Names of the entries of ``"privileged"``, in order: every physical field as
+        ``value / Table-2 value - 1``; rotor time constants and the delay over
+        :data:`PRIVILEGED_REFERENCE`; the episode's disturbance torque over the control
+        authority (3); the sensor bias (6) and the true error and rates (6) scaled like the
+        observation; the rotor speeds (4, the hover speed without lag)."""
+        axes = ("x", "y", "z")
+        return [
+            *QuadrotorParams.physical_fields(),
+            *PRIVILEGED_REFERENCE,
+            *(f"disturbance_{a}" for a in axes),
+            *(f"bias_{k}" for k in ("roll", "pitch", "yaw", "p", "q", "r")),
+            *(f"true_{k}" for k in ("e_roll", "e_pitch", "e_yaw", "p", "q", "r")),
+            *(f"rotor_speed_{i}" for i in range(1, 5)),
+        ]
+
+    def _privileged_parameters(self) -> torch.Tensor:
+        nominal = QuadrotorParams()
+        cols = []
+        for name in QuadrotorParams.physical_fields():
+            cols.append(self._param_tensors[name] / float(getattr(nominal, name)) - 1.0)
+        for name, ref in PRIVILEGED_REFERENCE.items():
+            cols.append(self._param_tensors[name] / ref)
+        return torch.stack(cols, dim=-1).to(self.state_dtype)
+
+    def _privileged_vector(
+        self, error: torch.Tensor, rates: torch.Tensor, state: Mapping[str, torch.Tensor]
+    ) -> torch.Tensor:
+        n = self.num_envs
+        zeros3 = error.new_zeros(n, 3)
+        torque = state.get(keys.DISTURBANCE_TORQUE, None)
+        dist = zeros3 if torque is None else torque / self.models.authority
+        bias = state.get(keys.SENSOR_BIAS, None)
+        bias = error.new_zeros(n, 6) if bias is None else bias * self._obs_scale
+        speed = state.get(keys.ROTOR_SPEED, None)
+        if speed is None:
+            speed = (self.total_lift / 4.0).sqrt().unsqueeze(-1).expand(n, 4)
+        true = torch.cat((error, rates), -1) * self._obs_scale
+        return torch.cat((self._privileged_params, dist, bias, true, speed), dim=-1)
+
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         if tensordict.get(keys.ATTITUDE, None) is None:
             raise RuntimeError(
@@ -345,9 +484,11 @@ class QuadrotorAttitudeEnv(EnvBase):
                     f"residual action must have shape {(self.num_envs, 4)}, "
                     f"got {tuple(action.shape)}"
                 )
-            error = tensordict.get(keys.ATTITUDE) - tensordict.get(keys.DESIRED_ATTITUDE)
+            # the measured state where a sensor model is on, as the transform path reads it
+            attitude, rates = keys.measured_state(tensordict)
+            error = attitude - tensordict.get(keys.DESIRED_ATTITUDE)
             lift = self.total_lift if self._sas_lift is None else self._sas_lift
-            action = sas_throttle(error, tensordict.get(keys.RATES), action, self._sas_gains, lift)
+            action = sas_throttle(error, rates, action, self._sas_gains, lift)
         return self.advance(tensordict, action)
 
     def advance(self, tensordict: TensorDictBase, action: torch.Tensor) -> TensorDictBase:
@@ -362,7 +503,13 @@ class QuadrotorAttitudeEnv(EnvBase):
                     self._check_action(action)  # the slow path names the bad envs
             else:  # no host sync per step on CUDA: flagged here, raised by check_actions()
                 self._nonfinite = ~finite if self._nonfinite is None else self._nonfinite | ~finite
-        throttle = action.clamp(0.0, 1.0)  # actuator saturation
+        command = action.clamp(0.0, 1.0)  # actuator saturation
+        throttle, model_state = command, dict[Any, Any]()
+        if self.models.actuated:
+            throttle, model_state = self.models.actuate(tensordict, command)
+        external = None
+        if self.models.disturbed:
+            external = self.models.external_acceleration(tensordict, self._generator)
         p = self.params
         attitude, rates = integrate(
             tensordict.get(keys.ATTITUDE),
@@ -373,21 +520,36 @@ class QuadrotorAttitudeEnv(EnvBase):
             p.rate_limit,
             p.integrator,
             p.substeps,
+            external,
         )
         desired = tensordict.get(keys.DESIRED_ATTITUDE)
         error = attitude - desired
         reward = rates.square().sum(-1, keepdim=True).mul_(-self.beta)
         reward.sub_(error.norm(dim=-1, keepdim=True), alpha=self.alpha)  # Eq. 18
+        if self.action_rate_penalty > 0:
+            change = (command - tensordict.get(keys.COMMANDED_ACTION)).abs().sum(-1, keepdim=True)
+            reward.sub_(change, alpha=self.action_rate_penalty)
+            model_state[keys.COMMANDED_ACTION] = command
         step_count = tensordict.get(keys.STEP_COUNT) + 1
         terminated = attitude.abs().amax(-1, keepdim=True) > p.angle_limit
         truncated = step_count >= self.max_steps
         # on CPU one reduction is cheaper than the penalty's four ops; on CUDA avoid the sync
         if self.device.type != "cpu" or bool(terminated.any()):
             reward = reward - terminated * self._penalty(step_count)
-        obs = torch.cat((error, rates), dim=-1).mul_(self._obs_scale)
+        if self._plain:
+            sensed: dict[Any, Any] = {
+                keys.OBSERVATION: torch.cat((error, rates), dim=-1).mul_(self._obs_scale)
+            }
+        else:
+            for key in (keys.DISTURBANCE_TORQUE, keys.SENSOR_BIAS):  # constant per episode
+                value = tensordict.get(key, None)
+                if value is not None:
+                    model_state[key] = value
+            sensed = dict(self._sense(attitude, rates, desired, model_state, command))
         return TensorDict._new_unsafe(
             {
-                keys.OBSERVATION: obs,
+                **sensed,
+                **model_state,
                 keys.ATTITUDE: attitude,
                 keys.RATES: rates,
                 keys.DESIRED_ATTITUDE: desired,

@@ -14,6 +14,7 @@ tensordict, so one rollout function serves them all.
 from __future__ import annotations
 
 import copy
+import dataclasses
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol
 
@@ -135,6 +136,14 @@ class PolicyController:
     def make_env(
         self, env_cfg: EnvConfig, num_envs: int, device: str | torch.device, **kwargs: Any
     ) -> EnvBase:
+        trained = self.loaded.config.env
+        # the policy's inputs are fixed by its training: observation options come from there
+        env_cfg = dataclasses.replace(
+            env_cfg,
+            observe_action=trained.observe_action,
+            history=trained.history,
+            privileged_critic=False,
+        )
         return make_env(
             env_cfg,
             self.loaded.config.sas,

@@ -9,14 +9,17 @@ importing torch. Layouts (R runs, T control steps, T + 1 samples ``t_k = k dt``)
     ``(R, T+1, 3)`` deg and deg/s, ``applied_action`` ``(R, T, 4)`` throttle applied over
     ``[t_k, t_{k+1})``, ``alive`` ``(R, T+1)`` bool (False from the first sample outside the
     envelope on), ``arm_length`` ``(R,)`` m, ``initial_attitude_deg`` ``(R, 3)``,
-    ``hover_throttle`` ``(R,)``.
+    ``hover_throttle`` ``(R,)``; where the scenario swept them, ``commanded_action``
+    ``(R, T, 4)`` (the command before delay and lag) and ``param_<field>`` ``(R,)`` per
+    swept ``scenario.params`` field.
 
 ``summary.json``
     ``{"format", "controller", "scenario": {...config...}, "dt", "duration_s",
     "num_runs", "metric_options": {...}, "airframe": {...env.params, "dtype"},
     "runs": [record, ...], "aggregate": {...}}``; a
     record is ``{"run", "controller", "scenario", "initial_attitude_deg": [3],
-    "desired_attitude_deg": [3], "arm_length", "left_envelope", "metrics": {name: [roll,
+    "desired_attitude_deg": [3], "arm_length", "left_envelope", "params": {swept field:
+    value}, "metrics": {name: [roll,
     pitch, yaw] or number}}``; ``aggregate[name]`` is ``{"mean", "std", "ci_low",
     "ci_high", "n"}`` over runs (finite values only). Non-finite numbers are written as the
     strings ``"inf"``, ``"-inf"``, ``"nan"`` (strict JSON); :func:`read_summary` turns them
@@ -24,7 +27,8 @@ importing torch. Layouts (R runs, T control steps, T + 1 samples ``t_k = k dt``)
 
 ``metrics.csv``
     one row per run: run, controller, scenario, init_{roll,pitch,yaw}_deg, arm_length_m,
-    left_envelope, then ``<metric>_{roll,pitch,yaw}`` and the per-run metrics.
+    left_envelope, ``param_<field>`` per swept field, then ``<metric>_{roll,pitch,yaw}``
+    and the per-run metrics.
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ import json
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
+from dataclasses import field as dataclass_field
 from pathlib import Path
 from typing import Any
 
@@ -53,7 +58,14 @@ PER_AXIS_METRICS = (
 )
 """Metrics with one value per run and axis, ``(R, 3)``."""
 
-PER_RUN_METRICS = ("control_effort", "saturation_fraction", "time_left_envelope_s")
+PER_RUN_METRICS = (
+    "control_effort",
+    "saturation_fraction",
+    "settled",
+    "action_smoothness",
+    "mean_motor_output",
+    "time_left_envelope_s",
+)
 """Metrics with one value per run, ``(R,)``."""
 
 
@@ -75,6 +87,9 @@ class Trajectories:
         arm_length: ``(R,)`` m.
         initial_attitude_deg: ``(R, 3)`` deg.
         hover_throttle: ``(R,)`` per-rotor hover throttle ``total_lift / 4``.
+        commanded_action: ``(R, T, 4)`` commanded throttles where they differ from the
+            applied ones (delay or lag on), else None.
+        params: ``{field: (R,)}`` values of the swept ``scenario.params`` fields.
     """
 
     controller: str
@@ -90,6 +105,13 @@ class Trajectories:
     arm_length: NDArray[np.float64]
     initial_attitude_deg: NDArray[np.float64]
     hover_throttle: NDArray[np.float64]
+    commanded_action: NDArray[np.float64] | None = None
+    params: dict[str, NDArray[np.float64]] = dataclass_field(default_factory=dict)
+
+    @property
+    def commanded(self) -> NDArray[np.float64]:
+        """``(R, T, 4)`` the commanded throttles (the applied ones without delay or lag)."""
+        return self.applied_action if self.commanded_action is None else self.commanded_action
 
     @property
     def num_runs(self) -> int:
@@ -114,22 +136,34 @@ class Trajectories:
     def save(self, path: str | Path) -> Path:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        arrays = {f.name: np.asarray(getattr(self, f.name)) for f in fields(self)}
+        arrays = {f.name: np.asarray(getattr(self, f.name)) for f in fields(self)[:_REQUIRED]}
+        if self.commanded_action is not None:
+            arrays["commanded_action"] = np.asarray(self.commanded_action)
+        arrays.update({f"param_{k}": np.asarray(v) for k, v in self.params.items()})
         np.savez_compressed(path, **arrays)  # type: ignore[arg-type]
         return path
 
     @classmethod
     def load(cls, path: str | Path) -> Trajectories:
         with np.load(Path(path), allow_pickle=False) as data:
-            missing = [f.name for f in fields(cls) if f.name not in data.files]
+            required = fields(cls)[:_REQUIRED]
+            missing = [f.name for f in required if f.name not in data.files]
             if missing:
                 raise ValueError(f"{path} is not a quadrl trajectories file (missing {missing})")
-            values: dict[str, Any] = {f.name: data[f.name] for f in fields(cls)}
+            values: dict[str, Any] = {f.name: data[f.name] for f in required}
+            if "commanded_action" in data.files:
+                values["commanded_action"] = data["commanded_action"]
+            values["params"] = {
+                k.removeprefix("param_"): data[k] for k in data.files if k.startswith("param_")
+            }
         for name in ("controller", "scenario"):
             values[name] = str(values[name])
         for name in ("dt", "angle_limit_deg"):
             values[name] = float(values[name])
         return cls(**values)
+
+
+_REQUIRED = 13  # fields every trajectories file has; the optional ones follow
 
 
 def to_jsonable(value: Any) -> Any:
@@ -188,6 +222,9 @@ def run_metric(summary: Mapping[str, Any], name: str) -> NDArray[np.float64]:
         return np.array([r["left_envelope"] for r in runs], dtype=bool).astype(np.float64)
     if name == "initial_attitude_deg":
         return np.array([r["initial_attitude_deg"] for r in runs], dtype=np.float64)
+    if name.startswith("param_"):  # a swept scenario.params field
+        key = name.removeprefix("param_")
+        return np.array([r.get("params", {})[key] for r in runs], dtype=np.float64)
     return np.array([r["metrics"][name] for r in runs], dtype=np.float64)
 
 
@@ -196,7 +233,9 @@ def write_metrics_csv(path: str | Path, records: list[dict[str, Any]]) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     header = ["run", "controller", "scenario"]
+    swept = sorted(records[0].get("params", {})) if records else []
     header += [f"init_{a}_deg" for a in AXES] + ["arm_length_m", "left_envelope"]
+    header += [f"param_{k}" for k in swept]
     header += [f"{m}_{a}" for m in PER_AXIS_METRICS for a in AXES] + list(PER_RUN_METRICS)
     with path.open("w", newline="") as f:
         writer = csv.writer(f)
@@ -205,6 +244,7 @@ def write_metrics_csv(path: str | Path, records: list[dict[str, Any]]) -> Path:
             m = r["metrics"]
             row = [r["run"], r["controller"], r["scenario"], *r["initial_attitude_deg"]]
             row += [r["arm_length"], int(bool(r["left_envelope"]))]
+            row += [r["params"][k] for k in swept]
             row += [v for name in PER_AXIS_METRICS for v in m[name]]
             row += [m[name] for name in PER_RUN_METRICS]
             writer.writerow([_csv_cell(v) for v in row])

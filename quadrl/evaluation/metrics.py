@@ -97,6 +97,34 @@ def steady_state_mae(error: ArrayLike, dt: float, window_s: float = 2.0) -> Floa
     return np.abs(e[:, in_window]).mean(axis=1)
 
 
+def settled(
+    error: ArrayLike, dt: float, band_deg: float = 1.0, window_s: float = 2.0
+) -> FloatArray:
+    """1.0 where a run ends settled, else 0.0: every axis within ``+-band_deg`` at every
+    sample of the last ``window_s`` seconds and no sample masked (the run never left the
+    envelope; mask with :func:`mask_after_exit`). The issue-9 robustness criterion.
+
+    Args:
+        error: ``(R, T, 3)`` attitude error (deg), NaN after an exit.
+        dt: sample period (s).
+        band_deg: band half-width (deg).
+        window_s: final window (s).
+
+    Returns:
+        ``(R,)`` 0.0 or 1.0.
+    """
+    e = _as_error(error)
+    dt = _check_dt(dt)
+    if not window_s > 0:
+        raise ValueError(f"window_s must be > 0, got {window_s!r}")
+    t = np.arange(e.shape[1]) * dt
+    in_window = t >= t[-1] - window_s - 1e-9 * dt
+    never_left = ~np.isnan(e).any(axis=(1, 2))
+    with np.errstate(invalid="ignore"):
+        inside = (np.abs(e[:, in_window]) <= band_deg).all(axis=(1, 2))
+    return np.asarray(never_left & inside, dtype=np.float64)
+
+
 def settling_time(
     error: ArrayLike, dt: float, band_deg: float = 1.0, hold_s: float = 0.0
 ) -> FloatArray:
@@ -295,6 +323,44 @@ def saturation_fraction(
     sat = ((a <= tol) | (a >= 1.0 - tol)).mean(axis=2)
     with np.errstate(invalid="ignore"):
         return np.where(m, sat, 0.0).sum(axis=1) / m.sum(axis=1)
+
+
+def action_smoothness(action: ArrayLike, alive: ArrayLike | None = None) -> FloatArray:
+    """Mean ``|u_k - u_{k-1}|`` per step, over rotors and the step pairs inside the envelope
+    (GymFC's "mean delta action"; lower is smoother).
+
+    Args:
+        action: ``(R, T, 4)`` throttles (the commanded ones, before any delay or lag).
+        alive: optional ``(R, T')`` mask of the states, ``T' >= T``.
+
+    Returns:
+        ``(R,)`` throttle per step; NaN for a run with fewer than two steps inside.
+    """
+    a = np.asarray(action, dtype=np.float64)
+    m = _action_mask(a, alive)
+    if a.shape[1] < 2:
+        return np.full(a.shape[0], np.nan)
+    delta = np.abs(np.diff(a, axis=1)).mean(axis=2)  # (R, T - 1)
+    pair = m[:, 1:] & m[:, :-1]
+    with np.errstate(invalid="ignore"):
+        return np.where(pair, delta, 0.0).sum(axis=1) / pair.sum(axis=1)
+
+
+def mean_motor_output(applied: ArrayLike, alive: ArrayLike | None = None) -> FloatArray:
+    """Mean applied throttle over rotors and steps inside the envelope (GymFC's "mean motor
+    output"; the paper's hover throttle is 0.5).
+
+    Args:
+        applied: ``(R, T, 4)`` applied throttles in [0, 1].
+        alive: optional ``(R, T')`` mask of the states, ``T' >= T``.
+
+    Returns:
+        ``(R,)`` throttle.
+    """
+    a = np.asarray(applied, dtype=np.float64)
+    m = _action_mask(a, alive)
+    with np.errstate(invalid="ignore"):
+        return np.where(m, a.mean(axis=2), 0.0).sum(axis=1) / m.sum(axis=1)
 
 
 # ---------------------------------------------------------------------------- statistics

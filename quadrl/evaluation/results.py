@@ -83,6 +83,9 @@ def compute_metrics(
         "peak_rate_deg_s": m.peak_rate(traj.rates_deg, traj.alive),
         "control_effort": m.control_effort(traj.applied_action, traj.hover_throttle, traj.alive),
         "saturation_fraction": m.saturation_fraction(traj.applied_action, traj.alive),
+        "settled": m.settled(err, dt, o.band_deg, o.steady_state_window_s),
+        "action_smoothness": m.action_smoothness(traj.commanded, traj.alive),
+        "mean_motor_output": m.mean_motor_output(traj.applied_action, traj.alive),
         "time_left_envelope_s": traj.time_left_envelope_s,
         "left_envelope": traj.left_envelope.astype(np.float64),
     }
@@ -131,6 +134,7 @@ class EvalResult:
                     "desired_attitude_deg": t.desired_deg[i, 0].tolist(),
                     "arm_length": float(t.arm_length[i]),
                     "left_envelope": bool(t.left_envelope[i]),
+                    "params": {k: float(v[i]) for k, v in t.params.items()},
                     "metrics": metrics,
                 }
             )

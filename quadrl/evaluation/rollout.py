@@ -43,24 +43,31 @@ def rollout(env: EnvBase, policy: TensorDictModuleBase, num_steps: int) -> dict[
 
     Returns:
         ``attitude``, ``rates``, ``desired_attitude`` ``(N, num_steps + 1, 3)`` rad and
-        rad/s; ``applied_action`` ``(N, num_steps, 4)``; ``alive`` ``(N, num_steps + 1)``
-        bool (False from the first sample outside the envelope on).
+        rad/s; ``applied_action`` ``(N, num_steps, 4)`` and, where the env has a delay
+        or lag, ``commanded_action`` ``(N, num_steps, 4)``; ``alive``
+        ``(N, num_steps + 1)`` bool (False from the first sample outside the envelope on).
     """
     state_keys = (keys.ATTITUDE, keys.RATES, keys.DESIRED_ATTITUDE)
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         td: TensorDictBase = env.reset()
         states = {k: [td.get(k)] for k in state_keys}
-        applied, alive = [], [torch.ones(env.batch_size, dtype=torch.bool, device=env.device)]
+        applied, commanded = [], []
+        alive = [torch.ones(env.batch_size, dtype=torch.bool, device=env.device)]
         for _ in range(num_steps):
             td = env.step(policy(td))
             nxt = td.get("next")
             for k in state_keys:
                 states[k].append(nxt.get(k))
             applied.append(nxt.get(keys.APPLIED_ACTION))
+            cmd = nxt.get(keys.COMMANDED_ACTION, None)
+            if cmd is not None:
+                commanded.append(cmd)
             alive.append(alive[-1] & ~nxt.get("terminated").reshape(env.batch_size))
             td = nxt  # the next state; no reset, whatever "done" says
     out = {k: torch.stack(v, dim=1) for k, v in states.items()}
     out[keys.APPLIED_ACTION] = torch.stack(applied, dim=1)
+    if commanded:
+        out[keys.COMMANDED_ACTION] = torch.stack(commanded, dim=1)
     out["alive"] = torch.stack(alive, dim=1)
     return out
 
@@ -83,13 +90,15 @@ def build_env(
         "randomize": None,
         "episode_length_s": runs.num_steps * env_cfg.params.dt,
     }
-    arm = torch.as_tensor(runs.arm_length, dtype=dtype, device=device)
+    per_run = {"arm_length": runs.arm_length, **runs.params}
     return controller.make_env(
         env_cfg,
         runs.num_runs,
         device,
         seed=seed,
-        params_overrides={"arm_length": arm},
+        params_overrides={
+            k: torch.as_tensor(v, dtype=torch.float64, device=device) for k, v in per_run.items()
+        },
         **overrides,
     )
 
@@ -138,6 +147,12 @@ def evaluate(
         arm_length=runs.arm_length.copy(),
         initial_attitude_deg=runs.initial_attitude_deg.copy(),
         hover_throttle=(base.total_lift.double().cpu().numpy() / 4.0),
+        commanded_action=(
+            raw[keys.COMMANDED_ACTION].double().cpu().numpy()
+            if keys.COMMANDED_ACTION in raw
+            else None
+        ),
+        params={k: v.copy() for k, v in runs.params.items()},
     )
     if not math.isfinite(float(np.abs(traj.attitude_deg).max())):
         raise FloatingPointError(f"{controller.label} on {scenario.name}: non-finite attitude")

@@ -1,12 +1,17 @@
 """Evaluation scenarios of Sec. IV (Figs. 8-19) and their expansion into batched runs.
 
-A scenario is a set of initial attitudes (explicit and/or seeded random draws) and a set of
-arm lengths. It expands to R runs, all simulated in one batched rollout:
+A scenario is a set of initial attitudes (explicit and/or seeded random draws), a set of
+arm lengths and, in ``params``, a value or a list of values for any other airframe or
+actuator/sensor field (``params: {motor_tau_rise: [0.01, 0.05]}``). It expands to R runs,
+all simulated in one batched rollout:
 
-- ``combine="product"`` (default): every start with every arm length, start-major
-  (run ``i * A + j`` = start ``i``, arm length ``j``); R = S * A.
-- ``combine="zip"``: start ``i`` with arm length ``i``; S and A must be equal, or one of
-  them 1 (broadcast).
+- ``combine="product"`` (default): every start with every arm length and every value of
+  every swept field, start-major (run ``i * A + j`` = start ``i``, arm length ``j`` when
+  nothing else is swept; the ``params`` fields vary fastest, in their key order).
+- ``combine="zip"``: run ``i`` takes the ``i``-th start, arm length and value of every
+  list; the lists must be equally long, or of length 1 (broadcast).
+- ``params_zip=True``: the ``params`` lists are first zipped into one sweep axis (equally
+  long, or of length 1), e.g. ``motor_tau_rise`` and ``motor_tau_fall`` together.
 
 The YAML files in ``conf/scenario/`` hold the same values as :data:`SCENARIOS` (a test
 keeps them equal); the library uses :data:`SCENARIOS` so that it does not depend on where
@@ -16,15 +21,42 @@ keeps them equal); the library uses :data:`SCENARIOS` so that it does not depend
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field, fields, is_dataclass, make_dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from quadrl.dynamics.randomization import check_field_value, randomisable_fields
 from quadrl.schema import doc
 
 COMBINE = ("product", "zip")
+
+SWEEPABLE = tuple(k for k in randomisable_fields() if k != "arm_length")
+"""Fields a scenario may sweep under ``params`` (``arm_length`` has its own key)."""
+
+ScenarioParams = make_dataclass(
+    "ScenarioParams",
+    [
+        (
+            name,
+            Any,
+            doc(
+                None,
+                help=f"value(s) of env.params.{name} per run; null = the env's",
+                valid="null, a number or a non-empty list",
+            ),
+        )
+        for name in SWEEPABLE
+    ],
+)
+ScenarioParams.__module__ = __name__
+ScenarioParams.__doc__ = (
+    "Per-field values swept by a scenario: None (the env's value), a number or a list; "
+    "a typed node so that ``scenario.params.motor_tau_rise=[0.01,0.05]`` is a plain "
+    "override and a misspelt field an error."
+)
 
 
 class ScenarioError(ValueError):
@@ -69,7 +101,8 @@ class ScenarioConfig:
     )
     combine: str = doc(
         "product",
-        help="product: every start with every arm length (start-major); zip: pairwise",
+        help="product: every start with every arm length and swept params value "
+        "(start-major); zip: pairwise",
         valid="product, zip",
     )
     duration_s: float = doc(
@@ -86,9 +119,25 @@ class ScenarioConfig:
         valid="one triple strictly inside the envelope",
         source="Sec. IV",
     )
+    params: ScenarioParams = doc(  # type: ignore[valid-type]
+        factory=ScenarioParams,
+        help="per-run values of any other airframe or actuator/sensor field: "
+        "params.<field>=value or =[values], swept like arm_length (e.g. "
+        "params.motor_tau_rise=[0.01,0.05]); null fields keep env.params",
+        valid="numbers valid for the field (SI units as env.params; _deg fields in deg)",
+        source="quadrl",
+    )
+    params_zip: bool = doc(
+        False,
+        help="zip the params lists into one sweep axis (equally long) before combine",
+        valid="true, false",
+    )
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        """Plain values; ``params`` holds only the swept fields."""
+        out = asdict(self)
+        out["params"] = {k: v.tolist() for k, v in swept_params(self).items()}
+        return out
 
 
 SCENARIOS: dict[str, ScenarioConfig] = {
@@ -208,6 +257,38 @@ def arm_lengths(sc: ScenarioConfig, default: float) -> NDArray[np.float64]:
     return np.array(value, dtype=np.float64)
 
 
+def swept_params(sc: ScenarioConfig) -> dict[str, NDArray[np.float64]]:
+    """``{field: (P,)}`` values of every ``scenario.params`` field, validated."""
+    given: Any = sc.params if sc.params is not None else {}
+    if is_dataclass(given) and not isinstance(given, type):
+        given = {f.name: getattr(given, f.name) for f in fields(given)}
+    if not isinstance(given, Mapping):
+        raise ScenarioError(f"scenario.params={given!r} is invalid: expected a mapping")
+    out: dict[str, NDArray[np.float64]] = {}
+    for name, value in given.items():
+        if value is None:
+            continue
+        if name not in SWEEPABLE:
+            raise ScenarioError(
+                f"scenario.params.{name} is invalid: expected one of {SWEEPABLE} "
+                "(arm lengths: scenario.arm_length)"
+            )
+        values = [value] if _finite(value) else value
+        ok = isinstance(values, list | tuple) and len(values) > 0
+        if not ok or not all(_finite(x) for x in values):
+            raise ScenarioError(
+                f"scenario.params.{name}={value!r} is invalid: expected a number or a "
+                "non-empty list of finite numbers"
+            )
+        for x in values:
+            try:
+                check_field_value(name, x)
+            except (TypeError, ValueError) as err:
+                raise ScenarioError(f"scenario.params.{name}={value!r} is invalid: {err}") from None
+        out[str(name)] = np.array(values, dtype=np.float64)
+    return out
+
+
 @dataclass(frozen=True)
 class ScenarioRuns:
     """A scenario expanded to R runs.
@@ -217,12 +298,14 @@ class ScenarioRuns:
         arm_length: ``(R,)`` m.
         desired_attitude_deg: ``(3,)`` deg.
         num_steps: control steps per run.
+        params: ``{field: (R,)}`` per-run values of the swept ``scenario.params`` fields.
     """
 
     initial_attitude_deg: NDArray[np.float64]
     arm_length: NDArray[np.float64]
     desired_attitude_deg: NDArray[np.float64]
     num_steps: int
+    params: dict[str, NDArray[np.float64]] = field(default_factory=dict)
 
     @property
     def num_runs(self) -> int:
@@ -252,24 +335,43 @@ def expand(
         raise ScenarioError(
             f"scenario.duration_s={sc.duration_s!r} is invalid: expected a number >= dt={dt:g} s"
         )
-    if sc.combine == "product":
-        s_idx, a_idx = np.divmod(np.arange(len(starts) * len(arms)), len(arms))
-    elif sc.combine == "zip":
-        if len(starts) != len(arms) and 1 not in (len(starts), len(arms)):
+    swept = swept_params(sc)
+    if sc.params_zip and swept:
+        p = max(len(v) for v in swept.values())
+        if any(len(v) not in (1, p) for v in swept.values()):
+            lengths = {k: len(v) for k, v in swept.items()}
             raise ScenarioError(
-                f"scenario.combine=zip needs as many starts as arm lengths (or one of either), "
-                f"got {len(starts)} starts and {len(arms)} arm lengths"
+                f"scenario.params_zip=true needs equally long params lists (or length 1), "
+                f"got {lengths}"
             )
-        r = max(len(starts), len(arms))
-        s_idx = np.arange(r) % len(starts)
-        a_idx = np.arange(r) % len(arms)
+        swept = {k: np.resize(v, p) for k, v in swept.items()}
+        sizes = [len(starts), len(arms), p]
+    else:
+        sizes = [len(starts), len(arms), *(len(v) for v in swept.values())]
+    if sc.combine == "product":
+        idx = np.unravel_index(np.arange(int(np.prod(sizes))), sizes)
+    elif sc.combine == "zip":
+        r = max(sizes)
+        if any(n not in (1, r) for n in sizes):
+            names = ["starts", "arm lengths", *(f"params.{k}" for k in swept)]
+            got = ", ".join(f"{n} {name}" for n, name in zip(sizes, names, strict=True))
+            raise ScenarioError(
+                "scenario.combine=zip needs as many starts as arm lengths and swept values "
+                f"(or one of any), got {got}"
+            )
+        idx = tuple(np.arange(r) % n for n in sizes)
     else:
         raise ScenarioError(
             f"scenario.combine={sc.combine!r} is invalid: expected one of {COMBINE}"
         )
     return ScenarioRuns(
-        initial_attitude_deg=starts[s_idx],
-        arm_length=arms[a_idx],
+        initial_attitude_deg=starts[idx[0]],
+        arm_length=arms[idx[1]],
         desired_attitude_deg=desired[0],
         num_steps=max(1, round(sc.duration_s / dt)),
+        params=(
+            {k: v[idx[2]] for k, v in swept.items()}
+            if sc.params_zip and swept
+            else {k: v[i] for (k, v), i in zip(swept.items(), idx[2:], strict=True)}
+        ),
     )

@@ -5,6 +5,7 @@ Command line: ``python -m quadrl.plotting --help``.
 """
 
 from quadrl.plotting.bars import plot_error_vs_arm_length, plot_mae_bars
+from quadrl.plotting.param_map import plot_param_map
 from quadrl.plotting.responses import plot_attitude_responses
 from quadrl.plotting.robustness import plot_robustness_map
 from quadrl.plotting.training import (
@@ -21,6 +22,7 @@ __all__ = [
     "plot_attitude_responses",
     "plot_error_vs_arm_length",
     "plot_mae_bars",
+    "plot_param_map",
     "plot_robustness_map",
     "plot_training_curves",
     "read_scalars",

@@ -17,7 +17,7 @@ from torchrl.envs import TransformedEnv
 from quadrl import keys
 from quadrl.config import TrainConfig
 from quadrl.errors import CheckpointError, CheckpointNotFoundError
-from quadrl.models import build_actor
+from quadrl.models import build_actor, input_dims
 
 CHECKPOINT_NAME = "checkpoint.pt"
 
@@ -133,7 +133,7 @@ def load_policy(path: str | Path, device: str | torch.device = "cpu") -> LoadedP
     payload = load_checkpoint(path, map_location=device)
     cfg = config_from_checkpoint(payload)
     env = make_env(cfg.env, cfg.sas, "cpu", num_envs=1, track_returns=False)
-    actor = build_actor(env.action_spec, **model_kwargs(cfg.model))
+    actor = build_actor(env.action_spec, input_dims(env)[0], **model_kwargs(cfg.model))
     try:
         actor.load_state_dict(payload["actor"])
     except RuntimeError as err:

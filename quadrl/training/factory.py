@@ -6,12 +6,13 @@ import math
 from typing import Any
 
 import torch
-from torchrl.envs import Compose, RewardSum, TransformedEnv
+from torchrl.envs import CatFrames, Compose, RewardSum, TransformedEnv
 from torchrl.objectives import LossModule
 
-from quadrl.config import AlgoConfig, EnvConfig, ModelConfig, ParamsConfig, SasConfig
+from quadrl import keys
+from quadrl.config import AlgoConfig, ConfigError, EnvConfig, ModelConfig, ParamsConfig, SasConfig
 from quadrl.controllers.laws import PDGains
-from quadrl.dynamics import QuadrotorParams
+from quadrl.dynamics import NonidealParams, QuadrotorParams
 from quadrl.envs import QuadrotorAttitudeEnv
 from quadrl.transforms import StabilityAugmentationTransform
 
@@ -27,6 +28,33 @@ def make_params(cfg: ParamsConfig, **overrides: Any) -> QuadrotorParams:
     values["angle_limit"] = math.radians(cfg.angle_limit_deg)
     values.update(overrides)
     return QuadrotorParams(**values)
+
+
+def make_nonideal(cfg: ParamsConfig, **overrides: Any) -> NonidealParams:
+    """NonidealParams (actuator, sensor, disturbance models) from the config; ``overrides``
+    may hold per-env tensors."""
+    values = {k: getattr(cfg, k) for k in NonidealParams.fields()}
+    values.update(overrides)
+    return NonidealParams(**values)
+
+
+def randomization(cfg: EnvConfig, name: str | None = None) -> dict[str, Any] | None:
+    """The ranges drawn at reset: distribution ``name`` of ``env.distributions`` (default
+    ``env.randomize``), plus ``env.randomize_arm_length``."""
+    name = cfg.randomize if name is None else name
+    if name is not None and name not in cfg.distributions:
+        raise ConfigError(
+            f"distribution {name!r} is not in env.distributions {sorted(cfg.distributions)}"
+        )
+    ranges: dict[str, Any] = dict(cfg.distributions[name]) if name is not None else {}
+    if cfg.randomize_arm_length:
+        if "arm_length" in ranges:
+            raise ConfigError(
+                f"env.randomize_arm_length and env.distributions.{name}.arm_length both set "
+                "the arm-length range: keep one"
+            )
+        ranges["arm_length"] = tuple(cfg.randomize_arm_length)
+    return ranges or None
 
 
 def make_sas(cfg: SasConfig) -> StabilityAugmentationTransform | None:
@@ -57,15 +85,19 @@ def make_base_env(
         "init_rate_range_deg": cfg.init_rate_range_deg,
         "desired_attitude_deg": list(cfg.desired_attitude_deg),
         "desired_attitude_range_deg": cfg.desired_attitude_range_deg,
-        "randomize": (
-            {"arm_length": tuple(cfg.randomize_arm_length)} if cfg.randomize_arm_length else None
-        ),
+        "randomize": randomization(cfg),
+        "observe_action": cfg.observe_action,
+        "privileged": cfg.privileged_critic,
+        "action_rate_penalty": cfg.action_rate_penalty,
     }
     kwargs.update(env_overrides)
+    overrides = dict(params_overrides or {})
+    models = {k: overrides.pop(k) for k in NonidealParams.fields() if k in overrides}
     return QuadrotorAttitudeEnv(
         num_envs=num_envs if num_envs is not None else cfg.num_envs,
         device=device,
-        params=make_params(cfg.params, **(params_overrides or {})),
+        params=make_params(cfg.params, **overrides),
+        nonideal=make_nonideal(cfg.params, **models),
         seed=seed,
         **kwargs,
     )
@@ -80,15 +112,21 @@ def make_env(
     **kwargs: Any,
 ) -> TransformedEnv:
     """Training/evaluation env: the bare env, the SAS transform if enabled (fused into the
-    env step when ``sas_cfg.fused``: the same numbers, less per-step work), and a
-    ``RewardSum`` that writes ``"episode_reward"``."""
+    env step when ``sas_cfg.fused``: the same numbers, less per-step work), the observation
+    history (``CatFrames`` of ``env.history`` frames) if asked for, and a ``RewardSum`` that
+    writes ``"episode_reward"``."""
     base = make_base_env(env_cfg, device, seed, **kwargs)
-    transforms = []
+    transforms: list[Any] = []
     sas = make_sas(sas_cfg)
     if sas is not None and sas_cfg.fused:
         base.fuse_sas(sas)
     elif sas is not None:
         transforms.append(sas)
+    if env_cfg.history > 1:
+        # padding "same": the first frame of an episode fills the history
+        transforms.append(
+            CatFrames(N=env_cfg.history, dim=-1, in_keys=[keys.OBSERVATION], padding="same")
+        )
     if track_returns:
         transforms.append(RewardSum())
     return TransformedEnv(base, Compose(*transforms))

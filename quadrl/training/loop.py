@@ -27,7 +27,7 @@ from tqdm.auto import tqdm
 from quadrl import keys
 from quadrl.config import ConfigError, TrainConfig
 from quadrl.errors import CheckpointError
-from quadrl.models import build_actor, build_critic, collection_policy
+from quadrl.models import build_actor, build_critic, collection_policy, input_dims
 from quadrl.objectives import ON_POLICY
 from quadrl.training.checkpoint import CHECKPOINT_NAME, load_checkpoint, save_checkpoint
 from quadrl.training.factory import make_env, make_loss, model_kwargs
@@ -84,10 +84,15 @@ def train(
 
     payload = load_checkpoint(cfg.resume, map_location=device) if cfg.resume else None
     env = make_env(cfg.env, cfg.sas, device, seed=cfg.seed)
-    actor = build_actor(env.action_spec, **model_kwargs(cfg.model)).to(device)
-    critic = build_critic(hidden=cfg.model.hidden, depth=cfg.model.depth, init=cfg.model.init).to(
-        device
-    )
+    obs_dim, privileged_dim = input_dims(env)
+    actor = build_actor(env.action_spec, obs_dim, **model_kwargs(cfg.model)).to(device)
+    critic = build_critic(
+        obs_dim,
+        hidden=cfg.model.hidden,
+        depth=cfg.model.depth,
+        init=cfg.model.init,
+        privileged_dim=privileged_dim,
+    ).to(device)
     loss_module = make_loss(cfg.algo, actor, critic)
     # without vmap: two plain critic calls (obs, next obs) cost half of the vmapped one on CPU
     advantage = GAE(
@@ -247,6 +252,7 @@ def train(
 
 _LOSS_KEYS = (
     keys.OBSERVATION,
+    keys.PRIVILEGED,  # asymmetric critic only (select is not strict)
     "action",
     "action_log_prob",
     keys.LOG_PROB_DIMS,

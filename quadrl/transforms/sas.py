@@ -60,8 +60,10 @@ class StabilityAugmentationTransform(Transform):
 
     def augment(self, tensordict: TensorDictBase):
         """``k(s)`` for the state in ``tensordict``: ``(*B, 4)`` unclipped throttles."""
-        error = tensordict.get(keys.ATTITUDE) - tensordict.get(keys.DESIRED_ATTITUDE)
-        return pd_throttle(error, tensordict.get(keys.RATES), self.gains, self.total_lift)
+        # the measured state where the env has a sensor model on (a real SAS sees its IMU)
+        attitude, rates = keys.measured_state(tensordict)
+        error = attitude - tensordict.get(keys.DESIRED_ATTITUDE)
+        return pd_throttle(error, rates, self.gains, self.total_lift)
 
     def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
         residual = tensordict.get("action")
@@ -70,10 +72,9 @@ class StabilityAugmentationTransform(Transform):
             raise ValueError(
                 f"residual action must have shape {expected}, got {tuple(residual.shape)}"
             )
-        error = tensordict.get(keys.ATTITUDE) - tensordict.get(keys.DESIRED_ATTITUDE)
-        applied = sas_throttle(  # Eq. 14
-            error, tensordict.get(keys.RATES), residual, self.gains, self.total_lift
-        )
+        attitude, rates = keys.measured_state(tensordict)  # what the IMU reports
+        error = attitude - tensordict.get(keys.DESIRED_ATTITUDE)
+        applied = sas_throttle(error, rates, residual, self.gains, self.total_lift)  # Eq. 14
         tensordict.set("action", applied)
         return tensordict
 

@@ -1,0 +1,8 @@
+"""The robustness study of issue 9 (``scripts/robust_study.py``): nominal- and
+robust-trained policies against PD-III and the PID on the paper's arm-length protocol,
+under rotor lag and sensor noise, on held-out airframes and on robustness maps.
+
+- :mod:`~quadrl.robust.spec`: variants, seeds, budgets and the scenarios.
+- :mod:`~quadrl.robust.study`: the train and evaluate phases (resumable).
+- :mod:`~quadrl.robust.report`: the numbers, the goals' verdicts, ``REPORT.md``.
+"""

@@ -1,0 +1,52 @@
+"""The robustness study of issue 9 in one command: train, evaluate, write the report.
+
+``python scripts/robust_study.py`` (5 seeds, every variant) or e.g.
+``python scripts/robust_study.py --seeds 0 1 --frames 6553600``; ``--quick`` is a smoke
+test. Finished runs and evaluations are skipped on a rerun, so an interrupted study
+resumes. Output: ``reports/robust/REPORT.md``, ``study.json``, ``figures/``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+
+from quadrl.robust.report import write_report
+from quadrl.robust.spec import VARIANTS, RobustSpec
+from quadrl.robust.study import discover, eval_phase, train_phase
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=Path("reports/robust"))
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    ap.add_argument("--frames", type=int, default=6_553_600, help="training frames per run")
+    ap.add_argument("--nominal-frames", type=int, default=3_276_800, help="frames of ppo-nominal")
+    ap.add_argument("--phase", choices=("all", "train", "eval", "report"), default="all")
+    ap.add_argument("--quick", action="store_true", help="smoke test: tiny budgets")
+    args = ap.parse_args()
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
+    for k in ("frames", "nominal_frames"):
+        if getattr(args, k) < 1:
+            ap.error(f"--{k.replace('_', '-')} must be >= 1, got {getattr(args, k)}")
+    spec = RobustSpec(
+        out=args.out,
+        seeds=args.seeds,
+        variants=args.variants,
+        default_frames=args.frames,
+        frames={"ppo-nominal": args.nominal_frames},
+        quick=args.quick,
+    )
+    if args.quick:
+        spec.default_frames = spec.frames["ppo-nominal"] = 8192
+        spec.extra = ["env.num_envs=64", "collector.frames_per_batch=2048"]
+    runs = train_phase(spec) if args.phase in ("all", "train") else discover(spec)
+    outcomes = eval_phase(spec, runs) if args.phase in ("all", "eval") else []
+    if args.phase in ("all", "report", "eval"):
+        print(f"report: {write_report(spec, discover(spec), outcomes)}")
+
+
+if __name__ == "__main__":
+    main()
