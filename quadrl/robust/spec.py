@@ -47,7 +47,7 @@ class RobustSpec:
     out: Path
     seeds: list[int] = field(default_factory=lambda: [0, 1, 2, 3, 4])
     frames: dict[str, int] = field(default_factory=dict)
-    default_frames: int = 6_553_600
+    default_frames: int = 3_276_800
     variants: list[str] = field(default_factory=lambda: list(VARIANTS))
     quick: bool = False
     extra: list[str] = field(default_factory=list)
