@@ -176,12 +176,17 @@ def collection_policy(actor: ProbabilisticActor) -> TensorDictModule:
             in_keys=[keys.OBSERVATION],
             out_keys=[keys.LOC, keys.SCALE, "action", "action_log_prob", keys.LOG_PROB_DIMS],
         )
-    store = TensorDictModule(
+    return TensorDictSequential(actor, behaviour_log_prob_module())  # type: ignore[return-value]
+
+
+def behaviour_log_prob_module() -> TensorDictModule:
+    """``(loc, scale, action) -> "action_log_prob_dims"``: the behaviour policy's
+    per-dimension log-probs; a collector ``postproc`` when the policy is the bare actor."""
+    return TensorDictModule(
         PerDimensionLogProb(),
         in_keys=[keys.LOC, keys.SCALE, "action"],
         out_keys=[keys.LOG_PROB_DIMS],
     )
-    return TensorDictSequential(actor, store)  # type: ignore[return-value]
 
 
 class ConcatInputs(nn.Module):
