@@ -61,6 +61,7 @@ class AlphaISUpdate(TrainerHookBase):
     all epochs of a batch) :meth:`DimensionWiseClipPPOLoss.update_alpha_is` gets their mean,
     exactly as quadrl's loop does. Recording through the loss's forward works whether the
     trainer calls the loss itself (``PPOTrainer``) or through an ``OptimizationStepper``.
+    Logs the new weight as ``alpha_is_updated`` (quadrl's loop logs it as ``alpha_is``).
 
     Args:
         loss_module: a :class:`~quadrl.objectives.DimensionWiseClipPPOLoss`.
@@ -117,7 +118,8 @@ class AlphaISUpdate(TrainerHookBase):
         trainer.register_module(name, self)
 
     def _log(self, batch: TensorDictBase | None = None) -> dict[str, float] | None:
-        return None if self.last is None else {"alpha_is": self.last}
+        # "alpha_is" is the loss's own output (the weight used in this batch)
+        return None if self.last is None else {"alpha_is_updated": self.last}
 
 
 class AdvantageOncePerBatch(TrainerHookBase):
