@@ -149,10 +149,10 @@ class AdvantageOncePerBatch(TrainerHookBase):
             return self.value_estimator(batch)
 
     def state_dict(self) -> dict[str, Any]:
-        return {"value_estimator": self.value_estimator.state_dict()}
+        return {}  # the critic is saved with the loss; gamma and lambda are configuration
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
-        self.value_estimator.load_state_dict(state_dict["value_estimator"])
+        return None
 
     def register(self, trainer: Trainer, name: str = "advantage") -> None:
         if self.value_estimator is None:
