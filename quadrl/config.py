@@ -922,6 +922,14 @@ def variant_name(loss: str, sas_name: str) -> str:
     return base if sas_name == "none" else f"{base}_pd-{sas_name}"
 
 
+# quadrl's YAML options that TorchRL's config system also stores as ConfigStore nodes
+# (importing torchrl.trainers.algorithms.configs does). Hydra validates a YAML file against
+# a stored node of the same name (its deprecated automatic schema matching), which breaks
+# `logger=csv` in any process that imported TorchRL's configs; register_configs drops those
+# nodes again, and quadrl.integrations.configs stores TorchRL's as logger/torchrl_*.
+_TORCHRL_CLASHES = {"logger": ("csv", "wandb")}
+
+
 def register_configs() -> None:
     """Register the schema so that the YAML files are validated against it, and the
     ``${variant:loss,sas}`` resolver the run-dir names use.
@@ -930,6 +938,9 @@ def register_configs() -> None:
     offered by Hydra as a choice and train a mislabelled run.
     """
     cs = ConfigStore.instance()
+    for group, names in _TORCHRL_CLASHES.items():
+        for name in names:
+            cs.repo.get(group, {}).pop(f"{name}.yaml", None)
     cs.store(name="train_schema", node=TrainConfig)
     if not OmegaConf.has_resolver("variant"):
         OmegaConf.register_new_resolver("variant", variant_name)

@@ -90,12 +90,14 @@ def threshold_run(path: str, seed: int, cap: int) -> dict[str, Any]:
 def throughput_run(path: str, iters: int, warmup: int = 2) -> dict[str, Any]:
     cfg, container = bench_train.compose_cfg([ALGO, "collector.total_frames=100000000"])
     marks: list[float] = []
+    cpu: list[float] = []  # process CPU time: far less sensitive to other processes' load
     before = load()
     with tempfile.TemporaryDirectory() as run_dir:
         if path == "loop":
 
             def cb(stats, actor) -> bool:
                 marks.append(time.perf_counter())
+                cpu.append(time.process_time())
                 return len(marks) >= warmup + iters + 1
 
             loop.train(cfg, run_dir, container, callback=cb)
@@ -104,6 +106,7 @@ def throughput_run(path: str, iters: int, warmup: int = 2) -> dict[str, Any]:
 
             def mark() -> None:
                 marks.append(time.perf_counter())
+                cpu.append(time.process_time())
                 if len(marks) >= warmup + iters + 1:
                     trainer.request_stop("done")
 
@@ -111,7 +114,12 @@ def throughput_run(path: str, iters: int, warmup: int = 2) -> dict[str, Any]:
             trainer.train()
     fpb = cfg.collector.frames_per_batch
     per_iter = [b - a for a, b in zip(marks[warmup:], marks[warmup + 1 :], strict=False)]
-    return {"fps": fpb / statistics.median(per_iter), "load": f"{before} -> {load()}"}
+    per_iter_cpu = [b - a for a, b in zip(cpu[warmup:], cpu[warmup + 1 :], strict=False)]
+    return {
+        "fps": fpb / statistics.median(per_iter),
+        "cpu_fps": fpb / statistics.median(per_iter_cpu),
+        "load": f"{before} -> {load()}",
+    }
 
 
 # ---------------------------------------------------------------- kill -9 resume
@@ -207,6 +215,8 @@ def main() -> None:
     ap.add_argument("--cap", type=int, default=3_000_000)
     ap.add_argument("--kill-after", type=int, default=2)
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--skip-resume", action="store_true")
+    ap.add_argument("--skip-threshold", action="store_true")
     ap.add_argument("--child", choices=["loop", "trainer"])
     ap.add_argument("--run-dir")
     ap.add_argument("--out")
@@ -224,12 +234,14 @@ def main() -> None:
 
     print("## Resume after kill -9 (final weights vs an uninterrupted run)")
     for path, exact in (("loop", True), ("trainer", True), ("trainer", False)):
+        if args.skip_resume:
+            break
         r = resume_check(path, args.kill_after, exact)
         label = path if path == "loop" else f"trainer{'' if exact else ' (TorchRL state only)'}"
         print(f"{label}: {r}", flush=True)
 
     print("\n## Frames / wall-clock to the threshold (ppo_dwc)")
-    for seed in range(args.seeds):
+    for seed in range(0 if args.skip_threshold else args.seeds):
         for path in ("loop", "trainer"):
             r = threshold_run(path, seed, args.cap)
             hit = r["hit"] or {}
@@ -241,14 +253,21 @@ def main() -> None:
 
     print("\n## Steady-state frames/s (no evaluation), interleaved")
     fps: dict[str, list[float]] = {"loop": [], "trainer": []}
+    cpu_fps: dict[str, list[float]] = {"loop": [], "trainer": []}
     for rep in range(args.repeats):
         for path in ("loop", "trainer") if rep % 2 == 0 else ("trainer", "loop"):
             r = throughput_run(path, args.iters)
             fps[path].append(r["fps"])
-            print(f"repeat {rep} {path}: {r['fps']:.0f} frames/s, load {r['load']}", flush=True)
-    ratios = [t / lo for t, lo in zip(fps["trainer"], fps["loop"], strict=True)]
-    print(f"trainer / loop per repeat: {[round(x, 3) for x in ratios]}")
-    print(f"median trainer / loop: {statistics.median(ratios):.3f}")
+            cpu_fps[path].append(r["cpu_fps"])
+            print(
+                f"repeat {rep} {path}: {r['fps']:.0f} frames/s wall, {r['cpu_fps']:.0f} frames "
+                f"per CPU-s, load {r['load']}",
+                flush=True,
+            )
+    for label, d in (("wall", fps), ("CPU", cpu_fps)):
+        ratios = [t / lo for t, lo in zip(d["trainer"], d["loop"], strict=True)]
+        print(f"{label}: trainer / loop per repeat: {[round(x, 3) for x in ratios]}")
+        print(f"{label}: median trainer / loop: {statistics.median(ratios):.3f}")
 
     print("\n## Logged keys")
     for path, names in logged_keys().items():

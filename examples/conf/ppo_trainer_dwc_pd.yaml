@@ -17,7 +17,7 @@ defaults:
   - /storage@replay_buffer.storage: lazy_tensor
   - /sampler@replay_buffer.sampler: without_replacement
   - /optimizer@optimizer: adam
-  - /logger@logger: csv
+  - /logger@logger: torchrl_csv   # TorchRL's logger/csv (renamed: quadrl's conf has a csv.yaml)
   - /trainer@trainer: ppo
   - /checkpoint@trainer.checkpoint: base
   - /checkpoint_rotation@trainer.checkpoint_rotation: base

@@ -26,7 +26,9 @@ Nodes (ConfigStore group / name, after :func:`register_torchrl_configs`):
   per-iteration hooks (Eq. 12 ``alpha_IS`` update, GAE once per batch, behaviour-policy
   weights synchronised before the first batch, episode statistics, exact-resume state);
 - ``postproc/quadrl_behaviour_log_prob``: stores the behaviour policy's per-dimension
-  log-probs in the collected batch (the collector's ``postproc``).
+  log-probs in the collected batch (the collector's ``postproc``);
+- ``logger/torchrl_csv``, ``logger/torchrl_wandb``: TorchRL's own CSV and wandb logger
+  nodes under names that do not clash with quadrl's ``conf/logger/{csv,wandb}.yaml``.
 """
 
 from __future__ import annotations
@@ -292,7 +294,13 @@ def register_torchrl_configs() -> None:
     ``torchrl.trainers.algorithms.configs`` registers TorchRL's own)."""
     import torchrl.trainers.algorithms.configs  # noqa: F401  (registers TorchRL's nodes)
 
+    from torchrl.trainers.algorithms.configs import CSVLoggerConfig, WandbLoggerConfig
+
     cs = ConfigStore.instance()
+    # quadrl's conf/logger/{csv,wandb}.yaml clash with TorchRL's nodes of those names (see
+    # quadrl.config.register_configs): TorchRL's are also stored under these names
+    cs.store(group="logger", name="torchrl_csv", node=CSVLoggerConfig)
+    cs.store(group="logger", name="torchrl_wandb", node=WandbLoggerConfig)
     cs.store(group="env", name="quadrotor", node=QuadrotorEnvConfig)
     cs.store(group="transform", name="quadrl_sas", node=SasTransformConfig)
     cs.store(group="model", name="quadrl_actor", node=QuadrotorActorConfig)

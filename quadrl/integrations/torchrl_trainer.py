@@ -40,7 +40,7 @@ from torchrl.weight_update import NoWeightSyncScheme
 from quadrl.config import ConfigError, TrainConfig
 from quadrl.models import build_actor, build_critic, collection_policy
 from quadrl.training.factory import make_env, make_loss, model_kwargs
-from quadrl.training.loop import EpisodeWindow, resolve_device
+from quadrl.training.loop import _LOSS_KEYS, EpisodeWindow, resolve_device
 
 __all__ = [
     "AdvantageOncePerBatch",
@@ -48,6 +48,7 @@ __all__ = [
     "EpisodeStats",
     "ExactResumeState",
     "DWCHooks",
+    "SelectLossKeys",
     "SyncPolicyWeights",
     "make_ppo_trainer",
     "register_dwc_hooks",
@@ -169,7 +170,8 @@ class AdvantageOncePerBatch(TrainerHookBase):
 class EpisodeStats(TrainerHookBase):
     """quadrl's episode statistics (``return_mean``, ``episode_length_mean``,
     ``crash_fraction``) over the last ``size`` finished episodes, logged through the
-    trainer's logger at ``pre_steps_log``. Reuses :class:`quadrl.training.loop.EpisodeWindow`.
+    trainer's logger at ``pre_steps_log``; the episodes are counted at ``batch_process``,
+    before :class:`SelectLossKeys` drops keys. Reuses :class:`quadrl.training.loop.EpisodeWindow`.
 
     Args:
         size: window length in episodes; ``None``: the collector env's batch size, as
@@ -178,11 +180,17 @@ class EpisodeStats(TrainerHookBase):
 
     def __init__(self, size: int | None = None) -> None:
         self.window = EpisodeWindow(size or 0)
+        self._episodes: int | None = None
+
+    def add(self, batch: TensorDictBase) -> TensorDictBase:
+        """``batch_process``: count the batch's finished episodes (before any key selection)."""
+        self._episodes = self.window.add(batch)
+        return batch
 
     def __call__(self, batch: TensorDictBase | None) -> dict[str, float] | None:
-        if batch is None:
+        if self._episodes is None:
             return None
-        episodes = self.window.add(batch)
+        episodes, self._episodes = self._episodes, None
         return {"episodes": float(episodes), **self.window.stats()}
 
     def state_dict(self) -> dict[str, Any]:
@@ -198,8 +206,38 @@ class EpisodeStats(TrainerHookBase):
     def register(self, trainer: Trainer, name: str = "episode_stats") -> None:
         if self.window.size == 0:
             self.window.size = int(trainer.collector.env.batch_size.numel())
+        trainer.register_op("batch_process", self.add)
         trainer.register_op("pre_steps_log", self)
         trainer.register_module(name, self)
+
+
+class SelectLossKeys(TrainerHookBase):
+    """``batch_process``: keep only the keys the losses read (quadrl's loop does the same).
+
+    ``OnPolicyTrainer`` copies the batch into its replay buffer before every epoch and
+    gathers every key of each minibatch; with the ~30 keys a collected batch holds that
+    cost ~10 % of an iteration (docs/architecture.md). Register it after the hooks that
+    read the full batch (GAE, :class:`EpisodeStats`); ``("next", "done")`` stays for
+    TorchRL's own done-rate log.
+
+    Args:
+        extra: more keys to keep (for other logging hooks).
+    """
+
+    def __init__(self, extra: tuple = ()) -> None:
+        self.keys = (*_LOSS_KEYS, ("next", "done"), *extra)
+
+    def __call__(self, batch: TensorDictBase) -> TensorDictBase:
+        return batch.select(*self.keys, strict=False)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        return None
+
+    def register(self, trainer: Trainer, name: str = "select_loss_keys") -> None:
+        trainer.register_op("batch_process", self)
 
 
 class ExactResumeState(TrainerHookBase):
@@ -275,8 +313,8 @@ class DWCHooks(TrainerHookBase):
 
     Registers, in order: :class:`SyncPolicyWeights`, :class:`AdvantageOncePerBatch` (set
     the trainer's ``add_gae: false``), :class:`AlphaISUpdate` (only for a loss with
-    ``update_alpha_is``), :class:`EpisodeStats` and, with ``exact_resume``,
-    :class:`ExactResumeState`. Each sub-hook checkpoints itself as a trainer module.
+    ``update_alpha_is``), :class:`EpisodeStats`, :class:`SelectLossKeys` and, with
+    ``exact_resume``, :class:`ExactResumeState`. Each sub-hook checkpoints itself as a trainer module.
 
     Args:
         gamma: discount of the GAE.
@@ -290,6 +328,7 @@ class DWCHooks(TrainerHookBase):
             AdvantageOncePerBatch(gamma=gamma, lmbda=lmbda),
             AlphaISUpdate(),
             EpisodeStats(),
+            SelectLossKeys(),
         ]
         if exact_resume:
             self.hooks.append(ExactResumeState())
@@ -313,14 +352,15 @@ def register_dwc_hooks(
 ) -> None:
     """Register quadrl's per-iteration DWC pieces on a TorchRL trainer built with
     ``add_gae=False``: the once-per-batch GAE (if ``value_estimator`` is given), the
-    Eq. (12) ``alpha_IS`` update when the loss is DWC, episode statistics and the
-    exact-resume state (unless ``exact_resume=False``)."""
+    Eq. (12) ``alpha_IS`` update when the loss is DWC, episode statistics, the loss-key
+    selection and the exact-resume state (unless ``exact_resume=False``)."""
     if value_estimator is not None:
         AdvantageOncePerBatch(value_estimator).register(trainer)
     if callable(getattr(trainer.loss_module, "update_alpha_is", None)):
         AlphaISUpdate(trainer.loss_module).register(trainer)  # type: ignore[arg-type]
     env = trainer.collector.env
     EpisodeStats(int(env.batch_size.numel())).register(trainer)
+    SelectLossKeys().register(trainer)
     if exact_resume:
         ExactResumeState(trainer.collector).register(trainer)  # type: ignore[arg-type]
 

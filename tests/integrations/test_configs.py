@@ -162,3 +162,17 @@ def test_schema_resolver_rejects_unknown_keys():
     assert cfg.a == qc.OptimConfig.lr
     with pytest.raises(Exception, match="optim.nope"):
         _ = cfg.b
+
+
+def test_quadrl_conf_still_composes_after_torchrl_registered_its_nodes(train_cfg):
+    # TorchRL's config package stores logger/csv and logger/wandb nodes; Hydra would then
+    # validate quadrl's conf/logger/csv.yaml against TorchRL's CSVLoggerConfig and fail
+    import torchrl.trainers.algorithms.configs as torchrl_configs
+    from hydra.core.config_store import ConfigStore
+
+    torchrl_configs._register_configs()
+    assert "csv.yaml" in ConfigStore.instance().repo["logger"]
+    qc.register_configs()
+    for logger in ("csv", "wandb", "none"):
+        cfg, _ = train_cfg(f"logger={logger}")
+        assert cfg.logger.backend == logger
