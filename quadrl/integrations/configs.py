@@ -292,8 +292,7 @@ class BehaviourLogProbConfig(ConfigBase):
 def register_torchrl_configs() -> None:
     """Store the nodes in Hydra's ConfigStore next to TorchRL's (importing
     ``torchrl.trainers.algorithms.configs`` registers TorchRL's own)."""
-    import torchrl.trainers.algorithms.configs  # noqa: F401  (registers TorchRL's nodes)
-
+    # importing TorchRL's config package registers TorchRL's own nodes
     from torchrl.trainers.algorithms.configs import CSVLoggerConfig, WandbLoggerConfig
 
     cs = ConfigStore.instance()

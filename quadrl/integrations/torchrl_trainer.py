@@ -314,7 +314,8 @@ class DWCHooks(TrainerHookBase):
     Registers, in order: :class:`SyncPolicyWeights`, :class:`AdvantageOncePerBatch` (set
     the trainer's ``add_gae: false``), :class:`AlphaISUpdate` (only for a loss with
     ``update_alpha_is``), :class:`EpisodeStats`, :class:`SelectLossKeys` and, with
-    ``exact_resume``, :class:`ExactResumeState`. Each sub-hook checkpoints itself as a trainer module.
+    ``exact_resume``, :class:`ExactResumeState`. Each sub-hook checkpoints itself as a
+    trainer module.
 
     Args:
         gamma: discount of the GAE.
