@@ -72,10 +72,11 @@ def _fields_of(
     for f in dataclasses.fields(schema):
         if f.name in exclude or (only is not None and f.name not in only):
             continue
+        # metadata: the schema's help text (quadrl.config.doc) travels with the field
         if f.default_factory is not dataclasses.MISSING:
-            spec = field(default_factory=f.default_factory)
+            spec = field(default_factory=f.default_factory, metadata=f.metadata)
         else:
-            spec = field(default=f.default)
+            spec = field(default=f.default, metadata=f.metadata)
         specs.append((prefix + f.name, hints[f.name], spec))
     return specs
 
