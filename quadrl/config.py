@@ -922,12 +922,12 @@ def variant_name(loss: str, sas_name: str) -> str:
     return base if sas_name == "none" else f"{base}_pd-{sas_name}"
 
 
-# quadrl's YAML options that TorchRL's config system also stores as ConfigStore nodes
-# (importing torchrl.trainers.algorithms.configs does). Hydra validates a YAML file against
-# a stored node of the same name (its deprecated automatic schema matching), which breaks
-# `logger=csv` in any process that imported TorchRL's configs; register_configs drops those
-# nodes again, and quadrl.integrations.configs stores TorchRL's as logger/torchrl_*.
-_TORCHRL_CLASHES = {"logger": ("csv", "wandb")}
+# ConfigStore entries that importing torchrl.trainers.algorithms.configs adds and that
+# break quadrl's apps in the same process: Hydra validates conf/logger/{csv,wandb}.yaml
+# against TorchRL's nodes of the same names (its deprecated automatic schema matching), and
+# TorchRL's `checkpoint` group turns eval's `checkpoint=PATH` into a group override.
+# register_configs drops them; quadrl.integrations.configs stores TorchRL's under torchrl_*.
+_TORCHRL_CLASHES = {"logger": ("csv.yaml", "wandb.yaml"), "checkpoint": None}
 
 
 def register_configs() -> None:
@@ -939,8 +939,11 @@ def register_configs() -> None:
     """
     cs = ConfigStore.instance()
     for group, names in _TORCHRL_CLASHES.items():
-        for name in names:
-            cs.repo.get(group, {}).pop(f"{name}.yaml", None)
+        if names is None:
+            cs.repo.pop(group, None)
+        else:
+            for name in names:
+                cs.repo.get(group, {}).pop(name, None)
     cs.store(name="train_schema", node=TrainConfig)
     if not OmegaConf.has_resolver("variant"):
         OmegaConf.register_new_resolver("variant", variant_name)

@@ -19,7 +19,7 @@ defaults:
   - /optimizer@optimizer: adam
   - /logger@logger: torchrl_csv   # TorchRL's logger/csv (renamed: quadrl's conf has a csv.yaml)
   - /trainer@trainer: ppo
-  - /checkpoint@trainer.checkpoint: base
+  - /torchrl_checkpoint@trainer.checkpoint: base   # TorchRL's checkpoint/base, renamed too
   - /checkpoint_rotation@trainer.checkpoint_rotation: base
   - _self_
 

@@ -27,8 +27,9 @@ Nodes (ConfigStore group / name, after :func:`register_torchrl_configs`):
   weights synchronised before the first batch, episode statistics, exact-resume state);
 - ``postproc/quadrl_behaviour_log_prob``: stores the behaviour policy's per-dimension
   log-probs in the collected batch (the collector's ``postproc``);
-- ``logger/torchrl_csv``, ``logger/torchrl_wandb``: TorchRL's own CSV and wandb logger
-  nodes under names that do not clash with quadrl's ``conf/logger/{csv,wandb}.yaml``.
+- ``logger/torchrl_csv``, ``logger/torchrl_wandb``, ``torchrl_checkpoint/base``: TorchRL's
+  own nodes under names that do not clash with quadrl's ``conf/`` (see
+  :func:`quadrl.config.register_configs`).
 """
 
 from __future__ import annotations
@@ -291,16 +292,21 @@ class BehaviourLogProbConfig(ConfigBase):
 
 
 def register_torchrl_configs() -> None:
-    """Store the nodes in Hydra's ConfigStore next to TorchRL's (importing
-    ``torchrl.trainers.algorithms.configs`` registers TorchRL's own)."""
-    # importing TorchRL's config package registers TorchRL's own nodes
-    from torchrl.trainers.algorithms.configs import CSVLoggerConfig, WandbLoggerConfig
+    """Store the nodes in Hydra's ConfigStore next to TorchRL's own (registered here too)."""
+    from torchrl.trainers.algorithms.configs import (
+        CheckpointConfig,
+        CSVLoggerConfig,
+        WandbLoggerConfig,
+        _register_configs,
+    )
 
+    _register_configs()  # again: quadrl.config.register_configs may have dropped some
     cs = ConfigStore.instance()
-    # quadrl's conf/logger/{csv,wandb}.yaml clash with TorchRL's nodes of those names (see
-    # quadrl.config.register_configs): TorchRL's are also stored under these names
+    # quadrl.config.register_configs drops TorchRL's logger/csv, logger/wandb and
+    # checkpoint/* (they break quadrl's own conf/): TorchRL's are also stored under these
     cs.store(group="logger", name="torchrl_csv", node=CSVLoggerConfig)
     cs.store(group="logger", name="torchrl_wandb", node=WandbLoggerConfig)
+    cs.store(group="torchrl_checkpoint", name="base", node=CheckpointConfig)
     cs.store(group="env", name="quadrotor", node=QuadrotorEnvConfig)
     cs.store(group="transform", name="quadrl_sas", node=SasTransformConfig)
     cs.store(group="model", name="quadrl_actor", node=QuadrotorActorConfig)

@@ -2,19 +2,20 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import importlib
 import math
 
 import pytest
 import torch
 from hydra import compose, initialize_config_dir
+from hydra.core.config_store import ConfigStore
 from omegaconf import OmegaConf
 from torchrl.trainers.algorithms import PPOTrainer
-from torchrl.trainers.algorithms.configs import instantiate_trainer
 
 from quadrl import config as qc
 from quadrl.controllers.laws import PRESETS
-from quadrl.integrations import configs as nodes
 from quadrl.integrations.torchrl_trainer import AlphaISUpdate
 from quadrl.objectives import DimensionWiseClipPPOLoss
 from quadrl.transforms import StabilityAugmentationTransform
@@ -24,9 +25,29 @@ from .conftest import ROOT
 SMALL = ["frames_per_batch=1024", "total_frames=2048", "trainer.progress_bar=false"]
 
 
+@pytest.fixture(autouse=True)
+def _isolated_config_store():
+    """TorchRL's config package fills the global ConfigStore on import (names that clash
+    with quadrl's conf/): imported here only inside tests, and the store restored after."""
+    store = ConfigStore.instance()
+    saved = copy.deepcopy(store.repo)
+    yield
+    store.repo = saved
+
+
+def _nodes():
+    return importlib.import_module("quadrl.integrations.configs")
+
+
+def instantiate_trainer(cfg, **kwargs):
+    from torchrl.trainers.algorithms.configs import instantiate_trainer as instantiate
+
+    return instantiate(cfg, **kwargs)
+
+
 @pytest.fixture
 def compose_example(tmp_path):
-    nodes.register_torchrl_configs()
+    _nodes().register_torchrl_configs()
 
     def _compose(*overrides: str):
         with initialize_config_dir(config_dir=str(ROOT / "examples" / "conf"), version_base="1.3"):
@@ -55,6 +76,7 @@ def _defaults(cls) -> dict:
 
 
 def test_node_defaults_come_from_quadrl_schema():
+    nodes = _nodes()
     env = _defaults(nodes.QuadrotorEnvConfig)
     for key, value in _defaults(qc.EnvConfig).items():
         assert env[key] == value, key
@@ -157,7 +179,7 @@ def test_bad_node_values_fail_naming_the_key(compose_example, override, key):
 
 
 def test_schema_resolver_rejects_unknown_keys():
-    nodes.register_torchrl_configs()
+    _nodes().register_torchrl_configs()
     cfg = OmegaConf.create({"a": "${quadrl:optim.lr}", "b": "${quadrl:optim.nope}"})
     assert cfg.a == qc.OptimConfig.lr
     with pytest.raises(Exception, match="optim.nope"):
@@ -165,14 +187,23 @@ def test_schema_resolver_rejects_unknown_keys():
 
 
 def test_quadrl_conf_still_composes_after_torchrl_registered_its_nodes(train_cfg):
-    # TorchRL's config package stores logger/csv and logger/wandb nodes; Hydra would then
-    # validate quadrl's conf/logger/csv.yaml against TorchRL's CSVLoggerConfig and fail
+    # TorchRL's config package stores logger/csv, logger/wandb and a checkpoint group; Hydra
+    # would validate quadrl's conf/logger/csv.yaml against TorchRL's CSVLoggerConfig and read
+    # eval's checkpoint=PATH as a group override
     import torchrl.trainers.algorithms.configs as torchrl_configs
     from hydra.core.config_store import ConfigStore
 
     torchrl_configs._register_configs()
     assert "csv.yaml" in ConfigStore.instance().repo["logger"]
+    assert "checkpoint" in ConfigStore.instance().repo
     qc.register_configs()
     for logger in ("csv", "wandb", "none"):
         cfg, _ = train_cfg(f"logger={logger}")
         assert cfg.logger.backend == logger
+    # eval's checkpoint=PATH must stay a value, not an override of TorchRL's group
+    from quadrl.evaluation.config import register_eval_configs
+
+    register_eval_configs()
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        eval_cfg = compose("eval", overrides=["checkpoint=/some/run"])
+    assert eval_cfg.checkpoint == "/some/run"
