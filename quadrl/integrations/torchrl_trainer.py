@@ -40,7 +40,9 @@ from torchrl.weight_update import NoWeightSyncScheme
 from quadrl.config import ConfigError, TrainConfig
 from quadrl.models import build_actor, build_critic, collection_policy
 from quadrl.training.factory import make_env, make_loss, model_kwargs
+from quadrl.training.logger import route_torchrl_logging
 from quadrl.training.loop import _LOSS_KEYS, EpisodeWindow, resolve_device
+from quadrl.training.threads import AUTO, apply_threads
 
 __all__ = [
     "AdvantageOncePerBatch",
@@ -383,7 +385,8 @@ def make_ppo_trainer(
     ``run_dir/checkpoints`` (when ``run_dir`` is given). Seeds torch with ``cfg.seed``.
 
     Args:
-        cfg: validated quadrl config. ``algo.dwc.reuse`` (batch reuse) is not supported.
+        cfg: validated quadrl config. ``algo.dwc.reuse`` (batch reuse) and ``compile`` are
+            not supported.
         run_dir: where checkpoints go; ``None`` for no checkpoints.
         logger: a TorchRL logger (CSV, wandb, ...); ``None`` logs nothing.
         keep_last: checkpoints kept by the rotation.
@@ -399,9 +402,14 @@ def make_ppo_trainer(
             "algo.dwc.reuse=True is invalid for the TorchRL trainer path: batch reuse needs "
             "quadrl's loop (quadrl.training.loop.train)"
         )
+    if cfg.compile:
+        raise ConfigError(
+            "compile=True is invalid for the TorchRL trainer path: the trainer calls the loss "
+            "module itself (compile is quadrl's loop option)"
+        )
     device = resolve_device(cfg.device)
-    if cfg.torch_threads is not None:
-        torch.set_num_threads(cfg.torch_threads)
+    route_torchrl_logging()
+    apply_threads(cfg.torch_threads)
     torch.manual_seed(cfg.seed)
     env = make_env(cfg.env, cfg.sas, device, seed=cfg.seed)
     actor = build_actor(env.action_spec, **model_kwargs(cfg.model)).to(device)
@@ -409,8 +417,12 @@ def make_ppo_trainer(
         device
     )
     loss_module = make_loss(cfg.algo, actor, critic)
-    advantage = GAE(
-        gamma=cfg.algo.gamma, lmbda=cfg.algo.lmbda, value_network=critic, average_gae=False
+    advantage = GAE(  # as quadrl's loop: without vmap (faster on CPU, same numbers)
+        gamma=cfg.algo.gamma,
+        lmbda=cfg.algo.lmbda,
+        value_network=critic,
+        average_gae=False,
+        deactivate_vmap=True,
     )
     optim = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr, eps=cfg.optim.eps)
     fpb = cfg.collector.frames_per_batch
@@ -472,6 +484,8 @@ def make_ppo_trainer(
     # quadrl's loop empties its buffer before each batch, which drops the sampler's
     # prefetched permutation: doing the same keeps both paths on one RNG stream
     trainer.register_op("batch_process", _EmptyReplay(replay))
+    if cfg.torch_threads == AUTO:  # as quadrl's loop: re-read the idle cores every batch
+        trainer.register_op("post_steps", lambda: apply_threads(AUTO))
     return trainer
 
 

@@ -152,9 +152,12 @@ def test_resume_through_torchrl_checkpoint(train_cfg, tmp_path, exact):
     assert same is exact
 
 
-def test_batch_reuse_is_refused(train_cfg):
+@pytest.mark.parametrize(
+    ("override", "key"), [("algo.dwc.reuse=true", "algo.dwc.reuse"), ("compile=true", "compile")]
+)
+def test_loop_only_options_are_refused(train_cfg, override, key):
     from quadrl.config import ConfigError
 
-    cfg, _ = train_cfg("algo=ppo_dwc", "algo.dwc.reuse=true")
-    with pytest.raises(ConfigError, match="algo.dwc.reuse"):
+    cfg, _ = train_cfg("algo=ppo_dwc", override)
+    with pytest.raises(ConfigError, match=key):
         make_ppo_trainer(cfg)
