@@ -8,9 +8,14 @@ What is per-iteration in PPO-DWC ships as TorchRL trainer hooks:
   quadrl's loop (``OnPolicyTrainer``'s own GAE hook recomputes it before every epoch);
 - :class:`EpisodeStats`: quadrl's logged return / episode length / crash fraction over the
   last ``num_envs`` finished episodes;
+- :class:`SelectLossKeys`: only the keys the losses read go into the trainer's replay
+  buffer, as in quadrl's loop;
 - :class:`ExactResumeState`: the streams that TorchRL's checkpoint leaves out (the
   collector's mid-episode env states, the env's own generator and per-env airframes), so
-  that a resumed run continues bit for bit.
+  that a resumed run continues bit for bit;
+- :class:`SyncPolicyWeights`: the collector's policy starts from the loss's actor weights
+  when config nodes built them as two instances;
+- :class:`DWCHooks`: all of them as one hook for a config node's ``hooks:`` list.
 
 The behaviour policy's per-dimension log-probs are stored at collection time by the
 collector's policy, :func:`quadrl.models.collection_policy`. :func:`make_ppo_trainer` wires
