@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import pytest
@@ -21,6 +22,17 @@ TINY = [
     "checkpoint.every_iters=1",
     "torch_threads=1",
 ]
+
+
+@pytest.fixture(autouse=True)
+def _restore_torchrl_logger():
+    """Training routes TorchRL's logger through logging (route_torchrl_logging); put it back
+    so later tests see TorchRL's default state."""
+    lg = logging.getLogger("torchrl")
+    saved = (list(lg.handlers), lg.propagate, lg.level)
+    yield
+    lg.handlers[:] = saved[0]
+    lg.propagate, lg.level = saved[1], saved[2]
 
 
 @pytest.fixture
