@@ -925,9 +925,15 @@ def variant_name(loss: str, sas_name: str) -> str:
 # ConfigStore entries that importing torchrl.trainers.algorithms.configs adds and that
 # break quadrl's apps in the same process: Hydra validates conf/logger/{csv,wandb}.yaml
 # against TorchRL's nodes of the same names (its deprecated automatic schema matching), and
-# TorchRL's `checkpoint` group turns eval's `checkpoint=PATH` into a group override.
+# TorchRL's `checkpoint`, `model` and `collector` groups turn overrides of quadrl's keys of
+# those names (eval's `checkpoint=PATH`, `~model`) into group overrides.
 # register_configs drops them; quadrl.integrations.configs stores TorchRL's under torchrl_*.
-_TORCHRL_CLASHES = {"logger": ("csv.yaml", "wandb.yaml"), "checkpoint": None}
+_TORCHRL_CLASHES = {
+    "logger": ("csv.yaml", "wandb.yaml"),
+    "checkpoint": None,
+    "model": None,
+    "collector": None,
+}
 
 
 def register_configs() -> None:

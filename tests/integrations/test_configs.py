@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import importlib
 import math
@@ -26,13 +25,12 @@ SMALL = ["frames_per_batch=1024", "total_frames=2048", "trainer.progress_bar=fal
 
 
 @pytest.fixture(autouse=True)
-def _isolated_config_store():
-    """TorchRL's config package fills the global ConfigStore on import (names that clash
-    with quadrl's conf/): imported here only inside tests, and the store restored after."""
-    store = ConfigStore.instance()
-    saved = copy.deepcopy(store.repo)
+def _drop_clashing_torchrl_nodes():
+    """TorchRL's config package fills the global ConfigStore on import, with names that
+    clash with quadrl's conf/: imported here only inside tests, and the clashing entries
+    dropped after each (quadrl.config.register_configs does that)."""
     yield
-    store.repo = saved
+    qc.register_configs()
 
 
 def _nodes():
@@ -191,7 +189,6 @@ def test_quadrl_conf_still_composes_after_torchrl_registered_its_nodes(train_cfg
     # would validate quadrl's conf/logger/csv.yaml against TorchRL's CSVLoggerConfig and read
     # eval's checkpoint=PATH as a group override
     import torchrl.trainers.algorithms.configs as torchrl_configs
-    from hydra.core.config_store import ConfigStore
 
     torchrl_configs._register_configs()
     assert "csv.yaml" in ConfigStore.instance().repo["logger"]
