@@ -108,7 +108,9 @@ def test_nodes_instantiate_a_trainer_with_the_configured_values(compose_example)
         env = trainer.collector.env
         base = env.base_env
         assert base.num_envs == 32 and base.alpha == 2.5
-        assert base.randomize == {"arm_length": (0.3, 0.5)}
+        assert list(base.randomize) == ["arm_length"]
+        r = base.randomize["arm_length"]
+        assert (r.low, r.high) == (0.3, 0.5)
         assert torch.allclose(base.initial_attitude, torch.deg2rad(torch.tensor([10.0, -5.0, 0.0])))
         assert math.isclose(base.params.arm_length, 0.4)
         sas = [t for t in env.transform if isinstance(t, StabilityAugmentationTransform)]
