@@ -1,5 +1,5 @@
 # quadrl training config. Groups: env/, algo/, sas/, logger/; schema: quadrl.config.TrainConfig.
-# `python scripts/train.py algo=ppo_dwc sas=param_iii`; `-m` for sweeps.
+# `python scripts/train.py algo=ppo_dwc sas=param_iii regime=disc`; `-m` for sweeps.
 defaults:
   - train_schema
   - env: default
@@ -8,6 +8,7 @@ defaults:
   - logger: wandb
   - override hydra/job_logging: console
   - _self_
+  - regime: default       # default | paper | disc: sets batch, epochs, lr, clipping... (after _self_)
 
 seed: 0
 device: cpu
@@ -25,8 +26,9 @@ model:
 
 optim:
   lr: 3.0e-4              # paper: 2.5e-4
-  max_grad_norm: 0.5
-  anneal_lr: true         # linear decay to 0 over the run
+  max_grad_norm: 0.5      # null: no clipping (the norm is still logged)
+  anneal_lr: true         # linear decay to lr_min over the run
+  lr_min: 0.0
   eps: 1.0e-5
 
 collector:
@@ -39,6 +41,9 @@ checkpoint:
 eval:
   enabled: true           # tracking + worst-case evaluation at the end, next to PD-III
   plot: true
+  convergence_every: 0    # k > 0: deterministic evaluation from fixed starts every k iterations
+  convergence_starts: 64
+  convergence_seed: 12345
 
 # Run dirs name what is trained (the variant from algo.loss and sas, not the algo= preset's
 # name); microseconds keep two commands started in the same second apart, and the run dir's

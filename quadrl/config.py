@@ -350,6 +350,29 @@ class EnvConfig:
         valid="true, false",
         source="quadrl (docs/robust.md)",
     )
+    stagger_start: bool = doc(
+        False,
+        help="first episode of each env starts at a random step count, so that episode ends "
+        "are spread over time (later episodes stay spread)",
+        source="issue 7 (convergence resolution)",
+    )
+    obs_norm: bool = doc(
+        False,
+        help="normalise observations by their running mean and std (TorchRL VecNorm), "
+        "clipped to +-obs_norm_clip; saved in checkpoints, applied by loaded policies",
+        source="DISC (DISC.py l. 151-157)",
+    )
+    obs_norm_clip: float = doc(
+        10.0, help="bound of the normalised observation", valid="> 0", source="DISC"
+    )
+    reward_scaling: bool = doc(
+        False,
+        help="divide the reward by the running std of the discounted return, then clip",
+        source="DISC (DISC.py l. 159-161)",
+    )
+    reward_scaling_clip: float = doc(
+        10.0, help="bound of the scaled reward", valid="> 0", source="DISC"
+    )
 
     def __post_init__(self) -> None:
         _require(
@@ -404,6 +427,9 @@ class EnvConfig:
                 r,
                 "[low, high] with 0 < low <= high (m)",
             )
+        for k in ("obs_norm_clip", "reward_scaling_clip"):
+            v = getattr(self, k)
+            _require(_finite(v) and v > 0, f"env.{k}", v, "a finite number > 0")
         if self.termination_penalty is not None:
             _require(
                 _finite(self.termination_penalty) and self.termination_penalty >= 0,
@@ -549,6 +575,12 @@ class DwcConfig:
     alpha_is_max: float = doc(
         64.0, help="upper clamp of alpha_IS", valid=">= alpha_is_init", source="DISC"
     )
+    clip_epsilon: float | None = doc(
+        None,
+        help="DWC's own clip eps (DISC: 0.4); null = algo.clip_epsilon",
+        valid="null or (0, 1)",
+        source="DISC",
+    )
     reuse: bool = doc(
         False,
         help="reuse recent batches (Algorithm 1 line 9) with truncated-IS GAE",
@@ -562,6 +594,11 @@ class DwcConfig:
         help="an old batch is used while mean |rho_d - 1| <= this",
         valid="> 0",
         source="DISC",
+    )
+    is_weighted_advantage: bool = doc(
+        True,
+        help="with reuse: normalise advantages with DISC's IS weights c = min(1, rho)",
+        source="DISC (DISC.py l. 107-109)",
     )
 
     def __post_init__(self) -> None:
@@ -589,6 +626,13 @@ class DwcConfig:
             self.alpha_is_init,
             "alpha_is_min <= alpha_is_init <= alpha_is_max, all > 0",
         )
+        if self.clip_epsilon is not None:
+            _require(
+                _finite(self.clip_epsilon) and 0 < self.clip_epsilon < 1,
+                "algo.dwc.clip_epsilon",
+                self.clip_epsilon,
+                "null (algo.clip_epsilon) or 0 < x < 1",
+            )
         _require(self.reuse_capacity >= 1, "algo.dwc.reuse_capacity", self.reuse_capacity, ">= 1")
         _require(
             _finite(self.reuse_max_deviation) and self.reuse_max_deviation > 0,
@@ -640,9 +684,10 @@ class AlgoConfig:
     )
     clip_value: float | None = doc(
         None,
-        help="clip the value prediction to +-this around its old value; null = no clip",
+        help="PPO2 clipped value loss: the value prediction clipped to +-this around its "
+        "old value, the larger of the two squared errors; null = no clip",
         valid="null or > 0",
-        source="quadrl",
+        source="DISC (DISC.py l. 68-74)",
     )
     dwc: DwcConfig = field(default_factory=DwcConfig)
 
@@ -670,6 +715,12 @@ class AlgoConfig:
                 self.clip_value,
                 "null (no value clipping) or a finite number > 0",
             )
+
+    @property
+    def dwc_clip_epsilon(self) -> float:
+        """The DWC loss's clip ``eps``: ``algo.dwc.clip_epsilon``, else ``algo.clip_epsilon``."""
+        eps = self.dwc.clip_epsilon
+        return self.clip_epsilon if eps is None else eps
 
 
 @dataclass
@@ -721,26 +772,40 @@ class OptimConfig:
     lr: float = doc(
         3e-4, help="Adam learning rate (at the start)", valid="> 0", source="decision 15"
     )
-    max_grad_norm: float = doc(
+    max_grad_norm: float | None = doc(
         0.5,
-        help="clip the global gradient norm of each minibatch step to this",
-        valid="> 0",
+        help="clip the global gradient norm of each minibatch step to this; null = no "
+        "clipping (the norm is still logged as grad_norm)",
+        valid="null or > 0",
         source="decision 22",
     )
     anneal_lr: bool = doc(
         True,
-        help="decay the learning rate linearly to 0 over collector.total_frames",
+        help="decay the learning rate linearly to lr_min over collector.total_frames",
         source="decision 15",
+    )
+    lr_min: float = doc(
+        0.0,
+        help="floor of the annealed learning rate (DISC: 1e-4)",
+        valid="[0, optim.lr]",
+        source="DISC (DISC.py l. 397)",
     )
     eps: float = doc(1e-5, help="Adam epsilon", valid="> 0", source="decision 22")
 
     def __post_init__(self) -> None:
         _require(_finite(self.lr) and self.lr > 0, "optim.lr", self.lr, "a finite number > 0")
+        if self.max_grad_norm is not None:
+            _require(
+                _finite(self.max_grad_norm) and self.max_grad_norm > 0,
+                "optim.max_grad_norm",
+                self.max_grad_norm,
+                "null (no clipping) or > 0",
+            )
         _require(
-            _finite(self.max_grad_norm) and self.max_grad_norm > 0,
-            "optim.max_grad_norm",
-            self.max_grad_norm,
-            "> 0",
+            _finite(self.lr_min) and 0 <= self.lr_min <= self.lr,
+            "optim.lr_min",
+            self.lr_min,
+            f"0 <= lr_min <= optim.lr={self.lr}",
         )
         _require(_finite(self.eps) and self.eps > 0, "optim.eps", self.eps, "> 0")
 
@@ -846,6 +911,48 @@ class EvalConfig:
         help="evaluate the trained policy next to PD-III on tracking and worst_case",
     )
     plot: bool = doc(True, help="draw attitude_response.png of that evaluation")
+    convergence_every: int = doc(
+        0,
+        help="every k iterations (0 = never) fly the policy's mean from convergence_starts "
+        "fixed start attitudes for one episode; logs eval_return, eval_error_deg",
+        valid="int >= 0",
+        source="issue 7",
+    )
+    convergence_starts: int = doc(
+        64, help="start attitudes of that evaluation", valid="int >= 1", source="issue 7"
+    )
+    convergence_seed: int = doc(
+        12345,
+        help="seed of the start attitudes (the same set in every run)",
+        valid="int",
+        source="issue 7",
+    )
+
+    def __post_init__(self) -> None:
+        _require(
+            isinstance(self.convergence_every, int) and self.convergence_every >= 0,
+            "eval.convergence_every",
+            self.convergence_every,
+            "an int >= 0 (0: off)",
+        )
+        _require(
+            isinstance(self.convergence_starts, int) and self.convergence_starts >= 1,
+            "eval.convergence_starts",
+            self.convergence_starts,
+            "an int >= 1",
+        )
+
+
+@dataclass
+class RegimeConfig:
+    """Which training regime (``conf/regime/``) set the hyperparameters."""
+
+    name: str = doc(
+        "default",
+        help="label of the conf/regime option (default, paper, disc); the values it sets "
+        "are ordinary keys",
+        source="issue 7",
+    )
 
 
 @dataclass
@@ -885,6 +992,7 @@ class TrainConfig:
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
+    regime: RegimeConfig = field(default_factory=RegimeConfig)
 
     def __post_init__(self) -> None:
         check_device(self.device)
@@ -911,14 +1019,19 @@ class TrainConfig:
 
     @property
     def variant(self) -> str:
-        """What is actually trained, e.g. ``ppo_dwc_pd-param_iii`` or ``ppo``."""
-        return variant_name(self.algo.loss, self.sas.name)
+        """What is actually trained, e.g. ``ppo_dwc_pd-param_iii`` or ``ppo``; DWC without
+        ``J_IS`` adds ``_nojis``, with batch reuse ``_reuse`` (``ppo_dwc_nojis``)."""
+        d = self.algo.dwc
+        return variant_name(self.algo.loss, self.sas.name, d.is_loss, d.reuse)
 
 
-def variant_name(loss: str, sas_name: str) -> str:
+def variant_name(loss: str, sas_name: str, is_loss: bool = True, reuse: bool = False) -> str:
     """The trained variant from the loss and the SAS set: ``ppo``, ``ppo_dwc``,
-    ``ppo_pd-<sas>`` or ``ppo_dwc_pd-<sas>`` (whatever the ``algo=`` preset was called)."""
-    base = "ppo_dwc" if loss == "dwc" else "ppo"
+    ``ppo_pd-<sas>`` or ``ppo_dwc_pd-<sas>`` (whatever the ``algo=`` preset was called); DWC
+    without J_IS adds ``_nojis``, DWC with batch reuse ``_reuse``."""
+    base = "ppo"
+    if loss == "dwc":
+        base = "ppo_dwc" + ("" if is_loss else "_nojis") + ("_reuse" if reuse else "")
     return base if sas_name == "none" else f"{base}_pd-{sas_name}"
 
 

@@ -11,6 +11,7 @@ algo:
   num_epochs: 4
   num_minibatches: 4
   normalize_advantage: true
+  clip_value: null          # PPO2 clipped value loss radius (DISC: 0.4); null: off
   dwc:
     aggregation: product    # product (DISC) | mean (ablation: per-dimension average)
     self_normalize: true    # divide by stop-gradient mean ratio
@@ -20,6 +21,8 @@ algo:
     is_factor: 2.0          # k of Eq. 12 (DISC's code: 1.5)
     alpha_is_min: 0.0009765625
     alpha_is_max: 64.0
+    clip_epsilon: null      # DWC's own eps (DISC: 0.4); null: algo.clip_epsilon
     reuse: false            # DISC's reuse of recent batches (off: on-policy DWC)
     reuse_capacity: 64
     reuse_max_deviation: 0.1
+    is_weighted_advantage: true  # with reuse: DISC's IS-weighted advantage normalisation

@@ -13,3 +13,4 @@ algo:
   num_epochs: 4
   num_minibatches: 4
   normalize_advantage: true
+  clip_value: null          # PPO2 clipped value loss radius (DISC: 0.4); null: off

@@ -44,3 +44,8 @@ observe_action: false     # append the commanded throttle to the observation
 history: 1                # observation frames stacked (CatFrames); 1 = the current one
 privileged_critic: false  # asymmetric critic: also reads the true parameters and state
 action_rate_penalty: 0.0  # reward -= this x sum |a(t) - a(t-1)| (0: the paper's Eq. 18)
+stagger_start: false      # first episode of each env starts at a random step count (spreads episode ends)
+obs_norm: false           # running observation mean/std (TorchRL VecNorm), clipped; saved in checkpoints
+obs_norm_clip: 10.0
+reward_scaling: false     # reward / std of the running discounted return (DISC), clipped
+reward_scaling_clip: 10.0

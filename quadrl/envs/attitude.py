@@ -82,6 +82,10 @@ class QuadrotorAttitudeEnv(EnvBase):
         validate_actions: check shape and finiteness of every action (on CUDA the finiteness
             is recorded on the device and raised by :meth:`check_actions`: no host sync per
             step).
+        stagger_start: at a full reset (no ``"_reset"`` mask: the first one of a collector),
+            start each env's step count uniformly in ``[0, max_steps)``, so that the first
+            episodes truncate at spread-out steps and later episode ends stay spread
+            (partial resets start at 0 as usual).
         seed: seed of the env's own generator.
         dtype: floating dtype of the state.
     """
@@ -109,6 +113,7 @@ class QuadrotorAttitudeEnv(EnvBase):
         privileged: bool = False,
         action_rate_penalty: float = 0.0,
         validate_actions: bool = True,
+        stagger_start: bool = False,
         seed: int | None = None,
         dtype: torch.dtype = torch.float32,
     ) -> None:
@@ -126,6 +131,7 @@ class QuadrotorAttitudeEnv(EnvBase):
         self.alpha, self.beta = float(alpha), float(beta)
         self.max_steps = max(1, round(episode_length_s / self.params.dt))
         self.validate_actions = validate_actions
+        self.stagger_start = bool(stagger_start)
         limit_deg = math.degrees(self.params.angle_limit)
 
         n = self.params.batch_size
@@ -329,12 +335,17 @@ class QuadrotorAttitudeEnv(EnvBase):
         else:
             desired = self.desired_attitude.clone()
         zeros = torch.zeros(n, 1, dtype=torch.int64, device=self.device)
+        step_count = zeros
+        if self.stagger_start and mask is None:
+            step_count = torch.randint(
+                0, self.max_steps, (n, 1), generator=self._generator, device=self.device
+            )
         state = self.models.reset_state(self.total_lift / 4.0, self._generator)
         return TensorDict(
             {
                 **state,
                 **self._observe(attitude, rates, desired, state),
-                keys.STEP_COUNT: zeros,
+                keys.STEP_COUNT: step_count,
                 keys.APPLIED_ACTION: torch.zeros(n, 4, dtype=self.state_dtype, device=self.device),
                 "done": zeros.bool(),
                 "terminated": zeros.bool(),

@@ -179,7 +179,12 @@ def eval_label(controller: str, sas: str, checkpoint: str | None = None) -> str:
     cfg_path = (p if p.is_dir() else p.parent) / "config.yaml"
     try:
         run_cfg = OmegaConf.load(cfg_path)
-        name = variant_name(str(run_cfg.algo.loss), str(run_cfg.sas.name))
+        name = variant_name(
+            str(run_cfg.algo.loss),
+            str(run_cfg.sas.name),
+            bool(OmegaConf.select(run_cfg, "algo.dwc.is_loss", default=True)),
+            bool(OmegaConf.select(run_cfg, "algo.dwc.reuse", default=False)),
+        )
         return f"{name}_seed{run_cfg.seed}"
     except Exception:
         return "policy"

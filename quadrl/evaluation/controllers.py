@@ -150,6 +150,7 @@ class PolicyController:
             device,
             num_envs=num_envs,
             track_returns=False,
+            normalize=False,  # the loaded policy carries its observation normalisation
             **kwargs,
         )
 

@@ -88,6 +88,7 @@ def build_env(
         "desired_attitude_range_deg": None,
         "init_rate_range_deg": 0.0,
         "randomize": None,
+        "stagger_start": False,
         "episode_length_s": runs.num_steps * env_cfg.params.dt,
     }
     per_run = {"arm_length": runs.arm_length, **runs.params}

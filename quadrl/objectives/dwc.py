@@ -164,6 +164,26 @@ def joint_clip_zero_gradient(
     return torch.where(adv >= 0, log_ratio_joint > hi, log_ratio_joint < lo)
 
 
+def is_weighted_normalize(advantage: Tensor, trace: Tensor, eps: float = 1e-8) -> Tensor:
+    """DISC's advantage normalisation for reused batches (DISC.py l. 107-109).
+
+    With ``c_t = min(1, rho_t)`` the truncated IS weights, the IS-weighted mean
+    ``mean(c A) / mean(c)`` is subtracted ("the mean of min(1, rho) A must be zero as in
+    IMPALA") and the result divided by ``std(c A) + eps`` (population std, as numpy's).
+    With every ``c_t = 1`` this is plain standardisation.
+
+    Args:
+        advantage: ``(*B, 1)``. trace: ``(*B, 1)`` weights ``c_t`` in ``[0, 1]``.
+        eps: added to the std.
+
+    Returns:
+        ``(*B, 1)`` normalised advantages.
+    """
+    weighted = trace * advantage
+    centre = weighted.mean() / trace.mean()
+    return (advantage - centre) / (weighted.std(correction=0) + eps)
+
+
 def effective_sample_size(log_weight: Tensor, mask: Tensor | None = None) -> Tensor:
     """Normalised effective sample size ``(sum w)^2 / (N sum w^2)`` in ``(0, 1]``.
 

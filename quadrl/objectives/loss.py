@@ -27,6 +27,12 @@ from quadrl.objectives.lean import LeanGaussian, LeanPathMixin
 ON_POLICY = "on_policy"
 """(*B,) bool: the sample was collected by the policy of the current iteration (Alg. 1)."""
 
+IS_TRACE = "is_trace"
+"""(*B, 1) ``c = min(1, rho)``, the truncated joint ratio of the current policy to the
+behaviour policy at the start of the iteration (batch reuse; 1 for on-policy samples).
+When present, advantages are normalised with DISC's IS weights
+(:func:`quadrl.objectives.dwc.is_weighted_normalize`)."""
+
 _UNSUPPORTED = ("delay_actor", "max_importance_ratio")
 
 
@@ -193,6 +199,18 @@ class DimensionWiseClipPPOLoss(LeanPathMixin, ClipPPOLoss):
         )
         self.alpha_is.fill_(alpha)
         return alpha
+
+    def _maybe_normalize_advantage(
+        self, advantage: Tensor, tensordict: TensorDictBase, *, update_norm: bool
+    ) -> Tensor:
+        """With ``normalize_advantage`` and an ``"is_trace"`` entry, DISC's IS-weighted
+        normalisation (DISC.py l. 107-109); otherwise ``ClipPPOLoss``'s."""
+        trace = tensordict.get(IS_TRACE, None)
+        if trace is None or not self.normalize_advantage or advantage.numel() < 2:
+            return super()._maybe_normalize_advantage(
+                advantage, tensordict, update_norm=update_norm
+            )
+        return dwc.is_weighted_normalize(advantage, trace.reshape(advantage.shape))
 
     def _log_ratio_dims(
         self, tensordict: TensorDictBase

@@ -19,7 +19,7 @@ from torch import Tensor
 
 from quadrl import keys
 from quadrl.objectives.distributions import per_dimension_log_prob
-from quadrl.objectives.loss import ON_POLICY
+from quadrl.objectives.loss import IS_TRACE, ON_POLICY
 
 
 def truncated_is_gae(
@@ -234,4 +234,76 @@ class BatchReuseBuffer:
             self.on_policy_key,
             torch.full(td.batch_size, on_policy, dtype=torch.bool, device=reward.device),
         )
+        # c = min(1, rho) at the start of the iteration: DISC's advantage normalisation weights
+        td.set(IS_TRACE, log_rho_dims.sum(-1, keepdim=True).clamp(max=0.0).exp())
         return td.reshape(-1)
+
+
+class ReuseSampler:
+    """DISC's minibatches over a gathered reuse batch (DISC.py l. 462-485).
+
+    Each minibatch holds ``on_policy_size`` samples drawn with replacement from the
+    on-policy samples plus ``on_policy_size * K`` drawn with replacement from the pooled
+    samples of the ``K`` kept old batches (so, in expectation, an equal share from each).
+    The number of minibatches per epoch stays the trainer's: more reused data makes
+    minibatches larger, never more numerous.
+
+    Args:
+        data: flattened batch ``(M,)`` with a bool ``on_policy_key`` entry (as
+            :meth:`BatchReuseBuffer.gather` returns it); old batches are as large as the
+            on-policy one.
+        on_policy_size: on-policy samples per minibatch (>= 1).
+        on_policy_key: the bool entry marking on-policy samples.
+        generator: optional torch generator for the draws.
+    """
+
+    def __init__(
+        self,
+        data: TensorDictBase,
+        on_policy_size: int,
+        on_policy_key: NestedKey = ON_POLICY,
+        generator: torch.Generator | None = None,
+    ) -> None:
+        if on_policy_size < 1:
+            raise ValueError(f"on_policy_size must be >= 1, got {on_policy_size!r}")
+        on = data.get(on_policy_key).reshape(-1).bool()
+        self.data = data
+        self.on_idx = on.nonzero().squeeze(-1)
+        self.old_idx = (~on).nonzero().squeeze(-1)
+        if self.on_idx.numel() == 0:
+            raise ValueError("the gathered batch holds no on-policy sample")
+        if self.old_idx.numel() % self.on_idx.numel():
+            raise ValueError(
+                f"{self.old_idx.numel()} old samples are not whole batches of "
+                f"{self.on_idx.numel()} (the on-policy batch size)"
+            )
+        self.kept_old = self.old_idx.numel() // self.on_idx.numel()
+        self.on_policy_size = int(on_policy_size)
+        self.generator = generator
+
+    @property
+    def minibatch_size(self) -> int:
+        return self.on_policy_size * (1 + self.kept_old)
+
+    def indices(self) -> Tensor:
+        """``(on_policy_size * (1 + K),)`` indices into ``data``: old samples first."""
+        dev = self.on_idx.device
+        on = self.on_idx[
+            torch.randint(
+                self.on_idx.numel(), (self.on_policy_size,), generator=self.generator, device=dev
+            )
+        ]
+        if self.kept_old == 0:
+            return on
+        old = self.old_idx[
+            torch.randint(
+                self.old_idx.numel(),
+                (self.on_policy_size * self.kept_old,),
+                generator=self.generator,
+                device=dev,
+            )
+        ]
+        return torch.cat((old, on))
+
+    def sample(self) -> TensorDictBase:
+        return self.data[self.indices()]

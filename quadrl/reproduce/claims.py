@@ -16,9 +16,12 @@ import numpy as np
 
 from quadrl.reproduce import stats
 from quadrl.reproduce.data import Convergence, Scores, StudyData
-from quadrl.reproduce.spec import DISPLAY, LARGE_ARM_M, PAPER
+from quadrl.reproduce.spec import BINDING_CUT, DISPLAY, LARGE_ARM_M, PAPER
 
 PPO, DWC, DWC_PD = "ppo", "ppo_dwc", "ppo_dwc_pd-param_iii"
+DWC_REUSE, DWC_NOJIS = "ppo_dwc_reuse", "ppo_dwc_nojis"
+DWC_FORMS = (DWC_REUSE, DWC, DWC_NOJIS)
+"""PPO-DWC as published (Algorithm 1 with reuse) first: the primary form when trained."""
 PD_VARIANTS = ("ppo_pd-param_i", "ppo_pd-param_ii", "ppo_pd-param_iii")
 ROMAN = {"ppo_pd-param_i": "I", "ppo_pd-param_ii": "II", "ppo_pd-param_iii": "III"}
 
@@ -207,63 +210,135 @@ def _final(data: StudyData, key: str, a: str, b: str, which: str) -> Finding:
     return finding(key, name, measure, stats.compare(table[a], table[b], higher, data.spec.level))
 
 
+def _higher_auc(data: StudyData, key: str, a: str, b: str, primary: bool = False) -> Finding:
+    """Finding "a's convergence curve has the larger area" (mean level over the run)."""
+    measure = "area under the convergence curve / frames (higher)"
+    name = f"{DISPLAY[a]} vs {DISPLAY[b]}"
+    if a not in data.auc or b not in data.auc:
+        return missing(key, name, measure, "no finished runs of one side", primary)
+    comp = stats.compare(data.auc[a], data.auc[b], True, data.spec.level)
+    return finding(key, name, measure, comp, primary=primary)
+
+
+def primary_dwc(data: StudyData) -> str:
+    """The PPO-DWC that stands for the paper's: with reuse (Algorithm 1) when trained."""
+    return next((v for v in DWC_FORMS if v in data.runs), DWC)
+
+
+def ppo_binding(data: StudyData) -> float:
+    """The verdict rule's measure: PPO's binding clip fraction over the first half of
+    training, mean over seeds (NaN without PPO runs that logged it)."""
+    vals = data.binding_fraction(PPO)
+    return float(np.mean(vals)) if vals else math.nan
+
+
+def gate_dwc(findings: list[Finding], binding: float) -> list[Finding]:
+    """The verdict rule: where PPO's clip hardly binds (``binding < BINDING_CUT``, or not
+    logged) a finding about DWC's effect is "not tested" in that regime."""
+    if math.isfinite(binding) and binding >= BINDING_CUT:
+        return findings
+    why = (
+        f"PPO's binding clip fraction {binding:.2%} < {BINDING_CUT:.0%} over the first half "
+        "of training: the clip DWC changes hardly acts here"
+        if math.isfinite(binding)
+        else "PPO's binding clip fraction was not logged"
+    )
+    for f in findings:
+        f.verdict = stats.NOT_TESTED
+        f.notes.append(why)
+    return findings
+
+
 # ----------------------------------------------------------------------------- claims
-def evaluate_claims(data: StudyData) -> list[Claim]:
-    """Every claim of Sec. IV that the study tests (see docs/reproduction.md)."""
+def evaluate_claims(data: StudyData, jobs: int = 1) -> list[Claim]:
+    """Every claim of Sec. IV that the study tests in one regime (docs/reproduction.md).
+
+    Args:
+        data: the regime's runs and evaluations.
+        jobs: training jobs that ran side by side; seconds (claim 8) count only with 1.
+    """
     conv = data.convergence
     T = data.threshold[0]
+    binding = ppo_binding(data)
+    dwc = primary_dwc(data)
     conv_test = (
-        f"frames until the seed's smoothed return_mean first reaches and stays >= T = "
-        f"{T:.4g} (common to all variants; see 'Convergence'); paired by seed"
+        f"frames until the seed's smoothed convergence curve (eval_return, or return_mean) "
+        f"first reaches and stays >= T = {T:.4g} (common to the regime's variants; see "
+        "'Convergence'); paired by seed; area under the curve secondary"
     )
+    others = [v for v in DWC_FORMS if v != dwc and v in data.runs]
+    c1 = [_faster(data, conv, "1a", dwc, PPO), _higher_auc(data, "1a'", dwc, PPO)]
+    for i, v in enumerate(others):
+        c1.append(_faster(data, conv, f"1{'bc'[i]}", v, PPO))
+        c1[-1].primary = False
+        c1.append(_higher_auc(data, f"1{'bc'[i]}'", v, PPO))
+    c2 = [
+        _better_score(
+            data, "2a", "tracking", dwc, PPO, "steady-state MAE (deg, lower)", _mean_mae, "deg"
+        ),
+        _better_score(
+            data,
+            "2a'",
+            "tracking",
+            dwc,
+            PPO,
+            "IAE (deg s, lower)",
+            _sum_iae,
+            "deg s",
+            primary=False,
+        ),
+    ]
+    for i, v in enumerate(others):
+        c2.append(
+            _better_score(
+                data,
+                f"2{'bc'[i]}",
+                "tracking",
+                v,
+                PPO,
+                "steady-state MAE (deg, lower)",
+                _mean_mae,
+                "deg",
+                primary=False,
+            )
+        )
+    c4 = [_faster(data, conv, f"4{c}", v, PPO) for c, v in zip("abc", PD_VARIANTS, strict=True)]
+    c4 += [_higher_auc(data, f"4{c}'", v, PPO) for c, v in zip("abc", PD_VARIANTS, strict=True)]
+    c8 = [_faster(data, conv, "8a", dwc, PPO, "seconds")] + [
+        _faster(data, conv, f"8{c}", v, PPO, "seconds")
+        for c, v in zip("bcd", PD_VARIANTS, strict=True)
+    ]
+    gate_dwc(c8[:1], binding)
+    if jobs != 1:
+        for f in c8:
+            f.verdict = stats.NOT_MEASURED
+            f.notes.append(f"{jobs} training jobs shared the machine: seconds are mostly load")
     claims = [
         Claim(
             "1",
             "PPO-DWC converges faster than PPO",
             f"~{PAPER.dwc_iterations} vs ~{PAPER.ppo_iterations} iterations (3x)",
-            conv_test,
-            [_faster(data, conv, "1", DWC, PPO)],
+            conv_test + f"; primary: {DISPLAY[dwc]}",
+            gate_dwc(c1, binding),
         ),
         Claim(
             "2",
             "PPO-DWC tracks more accurately than PPO",
             "Figs. 8-9: smaller steady-state MAE from [-30, -20, -10] deg",
             "tracking scenario at the same budget: steady-state MAE (last 2 s, mean over "
-            "axes); IAE (sum over axes) secondary",
-            [
-                _better_score(
-                    data,
-                    "2",
-                    "tracking",
-                    DWC,
-                    PPO,
-                    "steady-state MAE (deg, lower)",
-                    _mean_mae,
-                    "deg",
-                ),
-                _better_score(
-                    data,
-                    "2'",
-                    "tracking",
-                    DWC,
-                    PPO,
-                    "IAE (deg s, lower)",
-                    _sum_iae,
-                    "deg s",
-                    primary=False,
-                ),
-            ],
+            f"axes); IAE (sum over axes) secondary; primary: {DISPLAY[dwc]}",
+            gate_dwc(c2, binding),
         ),
-        _claim3(data),
+        _claim3(data, dwc),
         Claim(
             "4",
             "SAS speeds learning: every PPO-PD converges faster than PPO",
             f"~{PAPER.pd_iterations} vs ~{PAPER.ppo_iterations} iterations",
             conv_test,
-            [_faster(data, conv, f"4{c}", v, PPO) for c, v in zip("abc", PD_VARIANTS, strict=True)],
+            c4,
         ),
         _claim5(data),
-        _claim6(data),
+        _claim6(data, dwc, binding),
         _claim7(data),
         Claim(
             "8",
@@ -271,19 +346,15 @@ def evaluate_claims(data: StudyData) -> list[Claim]:
             f"{PAPER.iterations} iterations in {PAPER.total_time_s} s ({PAPER.gpu}); "
             f"PPO-DWC {PAPER.dwc_time_s} s, PPO {PAPER.ppo_time_s} s, "
             f"PPO-PD ~{PAPER.pd_time_s:g} s",
-            "training seconds (1 torch thread, 2 jobs side by side) until convergence as in "
-            "claim 1; per-variant seconds in the wall-clock table",
-            [_faster(data, conv, "8a", DWC, PPO, "seconds")]
-            + [
-                _faster(data, conv, f"8{c}", v, PPO, "seconds")
-                for c, v in zip("bcd", PD_VARIANTS, strict=True)
-            ],
+            f"training seconds (1 torch thread, {jobs} job(s) at a time) until convergence as "
+            "in claim 1; measured only with one job at a time",
+            c8,
         ),
     ]
     return claims
 
 
-def _claim3(data: StudyData) -> Claim:
+def _claim3(data: StudyData, dwc: str = DWC) -> Claim:
     per = data.scores.get("robustness_size", {}).get("pid", {})
     notes = ""
     if per:
@@ -295,7 +366,7 @@ def _claim3(data: StudyData) -> Claim:
     measure = f"sum over L >= {LARGE_ARM_M:g} m of IAE summed over axes (deg s, lower)"
     findings = [
         _better_score(data, k, "robustness_size", v, "pid", measure, _large_arm_iae, "deg s")
-        for k, v in (("3a", PPO), ("3b", DWC))
+        for k, v in (("3a", PPO), ("3b", dwc))
     ]
     if notes:
         findings[0].notes.append(notes)
@@ -338,11 +409,15 @@ def _claim5(data: StudyData) -> Claim:
     )
 
 
-def _claim6(data: StudyData) -> Claim:
+def _claim6(data: StudyData, dwc: str = DWC, binding: float = math.nan) -> Claim:
     conv = data.convergence
-    others = (PPO, DWC, *PD_VARIANTS)
+    others = (PPO, dwc, *PD_VARIANTS)
     findings = [_faster(data, conv, f"6a{i + 1}", DWC_PD, o) for i, o in enumerate(others)]
-    for i, other in enumerate(("ppo_pd-param_iii", DWC)):
+    # DWC-PD against a variant without DWC: DWC's effect, under the verdict rule
+    gate_dwc(
+        [f for f, o in zip(findings, others, strict=True) if not o.startswith("ppo_dwc")], binding
+    )
+    for i, other in enumerate(("ppo_pd-param_iii", dwc)):
         tag = "12"[i]
         findings.append(
             _better_score(
@@ -369,6 +444,8 @@ def _claim6(data: StudyData) -> Claim:
                 primary=False,
             )
         )
+    if not (math.isfinite(binding) and binding >= BINDING_CUT):
+        gate_dwc([f for f in findings if f.key.startswith("6b1")], binding)
     return Claim(
         "6",
         "PPO-DWC-PD converges fastest and is the most stable in the worst case",
@@ -434,16 +511,21 @@ def convergence_sensitivity(
     """
     rule = data.spec.convergence
     fractions = sorted({rule.fraction, *rule.sensitivity})
-    pairs = [("1", DWC, PPO)] + [(f"4{c}", v, PPO) for c, v in zip("abc", PD_VARIANTS, strict=True)]
-    pairs += [(f"6a{i + 1}", DWC_PD, o) for i, o in enumerate((PPO, DWC, *PD_VARIANTS))]
+    dwc = primary_dwc(data)
+    pairs = [("1a", dwc, PPO)]
+    pairs += [(f"4{c}", v, PPO) for c, v in zip("abc", PD_VARIANTS, strict=True)]
+    pairs += [(f"6a{i + 1}", DWC_PD, o) for i, o in enumerate((PPO, dwc, *PD_VARIANTS))]
     rows: dict[str, dict[float, str]] = {}
     names: dict[str, str] = {}
     thresholds: dict[float, float] = {}
     for fr in fractions:
         conv, thr = data.convergence_at(fr)
         thresholds[fr] = thr[0]
+        binding = ppo_binding(data)
         for key, a, b in pairs:
             f = _faster(data, conv, key, a, b)
+            if key == "1a" or (key.startswith("6a") and not b.startswith("ppo_dwc")):
+                gate_dwc([f], binding)
             names[key] = f"{key}: {f.name}"
             rows.setdefault(key, {})[fr] = f.verdict
     return thresholds, [(names[k], rows[k]) for k, _, _ in pairs]

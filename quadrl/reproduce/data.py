@@ -40,6 +40,25 @@ class RunData:
     returns: Curve
     value_loss: Curve
     fps_curve: Curve
+    eval_return: Curve = (np.zeros(0), np.zeros(0))
+    diagnostics: dict[str, Curve] = field(default_factory=dict)
+
+    @property
+    def convergence_curve(self) -> Curve:
+        """What convergence is measured on: the deterministic ``eval_return`` when the run
+        logged it, else the training ``return_mean``."""
+        return self.eval_return if self.eval_return[0].size else self.returns
+
+    def early_mean(self, name: str, fraction: float = 0.5) -> float:
+        """Mean of a diagnostic over the first ``fraction`` of the run's frames (NaN when
+        the run did not log it)."""
+        steps, values = self.diagnostics.get(name, (np.zeros(0), np.zeros(0)))
+        sel = steps <= fraction * self.frames
+        return float(np.mean(values[sel])) if sel.any() else math.nan
+
+    def mean_of(self, name: str) -> float:
+        steps, values = self.diagnostics.get(name, (np.zeros(0), np.zeros(0)))
+        return float(np.mean(values)) if values.size else math.nan
 
     def elapsed_at(self, step: float) -> float:
         """Training wall-clock (s) when ``step`` frames were reached (``step / fps``, the
@@ -81,6 +100,20 @@ class Scores:
     arm: NDArray[np.float64]
 
 
+DIAGNOSTICS = (
+    "zero_grad_fraction_joint",
+    "clip_fraction",
+    "kl_approx",
+    "alpha_is",
+    "J_IS",
+    "grad_norm",
+    "reused_batches",
+)
+"""Clip activity logged every iteration (``zero_grad_fraction_joint``: the samples whose
+gradient PPO's joint clip zeroes, or would zero at DWC's eps; ``clip_fraction``: for DWC
+the per-dimension clip fraction, for PPO TorchRL's out-of-band fraction)."""
+
+
 def load_run(record: RunRecord) -> RunData:
     summary = json.loads((record.path / "train_summary.json").read_text())
 
@@ -100,6 +133,8 @@ def load_run(record: RunRecord) -> RunData:
         returns=curve("return_mean"),
         value_loss=curve("loss_critic"),
         fps_curve=curve("fps"),
+        eval_return=curve("eval_return"),
+        diagnostics={k: c for k in DIAGNOSTICS if (c := curve(k))[0].size},
     )
 
 
@@ -149,7 +184,10 @@ class StudyData:
         scores: ``scores[scenario][label][seed]``; a baseline's seed is ``-1``.
         convergence: per variant and seed, at the rule's default fraction.
         threshold: ``(T, R_lo, R_hi)`` of that fraction.
-        final_return, final_value_loss: per variant and seed.
+        final_return, final_value_loss: per variant and seed (``final_return`` of the
+            convergence curve, see :attr:`RunData.convergence_curve`).
+        auc: per variant and seed, the mean of the convergence curve over the run's frames
+            (area under the curve / frames; higher is better).
     """
 
     spec: StudySpec
@@ -160,6 +198,15 @@ class StudyData:
     threshold: tuple[float, float, float] = (math.nan, math.nan, math.nan)
     final_return: dict[str, dict[int, float]] = field(default_factory=dict)
     final_value_loss: dict[str, dict[int, float]] = field(default_factory=dict)
+    auc: dict[str, dict[int, float]] = field(default_factory=dict)
+
+    def binding_fraction(self, variant: str = "ppo", fraction: float = 0.5) -> list[float]:
+        """Per seed, the mean ``zero_grad_fraction_joint`` of ``variant`` over the first
+        ``fraction`` of the frames (the verdict rule's measure); runs without it left out."""
+        vals = [
+            r.early_mean("zero_grad_fraction_joint", fraction) for r in self.runs.get(variant, [])
+        ]
+        return [v for v in vals if math.isfinite(v)]
 
     def convergence_at(
         self, fraction: float
@@ -185,8 +232,20 @@ class StudyData:
 
 
 def smooth_returns(run: RunData, smooth_fraction: float) -> Curve:
-    steps, values = run.returns
+    steps, values = run.convergence_curve
     return steps, stats.trailing_mean(steps, values, smooth_fraction * run.frames)
+
+
+def area_under_curve(run: RunData) -> float:
+    """Trapezoid area under the convergence curve over ``[first logged frame, last]``,
+    divided by that span (a mean level; with one point, that point)."""
+    steps, values = run.convergence_curve
+    if steps.size == 0:
+        return math.nan
+    if steps.size == 1:
+        return float(values[0])
+    area = float(np.sum(np.diff(steps) * (values[1:] + values[:-1]) / 2.0))
+    return area / float(steps[-1] - steps[0])
 
 
 def load_study(spec: StudySpec, records: list[RunRecord]) -> StudyData:
@@ -214,8 +273,10 @@ def load_study(spec: StudySpec, records: list[RunRecord]) -> StudyData:
     rule = spec.convergence
     for v, vruns in runs.items():
         data.final_return[v] = {
-            r.seed: stats.final_mean(*r.returns, r.frames, rule.final_fraction) for r in vruns
+            r.seed: stats.final_mean(*r.convergence_curve, r.frames, rule.final_fraction)
+            for r in vruns
         }
+        data.auc[v] = {r.seed: area_under_curve(r) for r in vruns}
         data.final_value_loss[v] = {
             r.seed: stats.final_mean(*r.value_loss, r.frames, rule.final_fraction) for r in vruns
         }

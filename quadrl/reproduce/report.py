@@ -15,10 +15,25 @@ import numpy as np
 from quadrl.evaluation.io import write_json
 from quadrl.evaluation.scenarios import ScenarioConfig
 from quadrl.reproduce import stats
-from quadrl.reproduce.claims import Claim, convergence_sensitivity, fmt, fmt_ci
+from quadrl.reproduce.claims import (
+    Claim,
+    convergence_sensitivity,
+    fmt,
+    fmt_ci,
+    ppo_binding,
+    primary_dwc,
+)
 from quadrl.reproduce.data import StudyData
 from quadrl.reproduce.figures import Figure
-from quadrl.reproduce.spec import BASELINES, DISPLAY, LARGE_ARM_M, PAPER, VARIANTS
+from quadrl.reproduce.spec import (
+    BASELINES,
+    BINDING_CUT,
+    DISPLAY,
+    LARGE_ARM_M,
+    PAPER,
+    VARIANTS,
+    StudySpec,
+)
 from quadrl.reproduce.sweep import portable
 
 RULE_TEXT = (
@@ -30,7 +45,12 @@ RULE_TEXT = (
     "never converged is counted at its budget (a lower bound); such a run on the "
     "claimed-better side rules out *holds*, on the other side *does not hold*. A claim made "
     "of several primary findings holds only if all hold and does not hold if any does not. "
-    "The PD laws alone are deterministic: one simulation, no interval."
+    "The PD laws alone are deterministic: one simulation, no interval. **Verdict rule:** a "
+    "finding about DWC's effect (PPO-DWC or PPO-DWC-PD against a variant without DWC) is "
+    "**not tested** in a regime where PPO's binding clip fraction (the share of samples "
+    "whose gradient the joint clip zeroes, mean over the first half of training and over "
+    "seeds) is below {cut:.0%}: there PPO's clip hardly acts and DWC changes almost nothing. "
+    "Seconds (claim 8) are **not measured** unless one training job ran at a time."
 )
 
 
@@ -98,9 +118,58 @@ def claims_text_table(claims: Sequence[Claim], quick: bool = False) -> str:
     return "\n".join(lines)
 
 
+def _trained(data: StudyData) -> list:
+    return [v for v in VARIANTS if v.key in data.spec.variants]
+
+
+def clip_rows(data: StudyData) -> list[list[str]]:
+    """Clip activity per cell: mean over seeds [t-interval] of each run's mean over the
+    first half of training (binding fraction) or over the whole run (the others)."""
+    rows = []
+    for v in _trained(data):
+        runs = data.runs.get(v.key, [])
+        if not runs:
+            continue
+
+        def ci(name: str, early: bool = False, runs: list = runs) -> str:
+            vals = [r.early_mean(name) if early else r.mean_of(name) for r in runs]
+            vals = [x for x in vals if math.isfinite(x)]
+            return fmt_ci(stats.t_interval(vals, data.spec.level)) if vals else "n/a"
+
+        rows.append(
+            [
+                DISPLAY[v.key],
+                str(len(runs)),
+                ci("zero_grad_fraction_joint", early=True),
+                ci("zero_grad_fraction_joint"),
+                ci("clip_fraction") if v.key.startswith("ppo_dwc") else "n/a (joint clip)",
+                ci("kl_approx"),
+                ci("alpha_is"),
+                ci("J_IS"),
+                ci("grad_norm"),
+                ci("reused_batches"),
+            ]
+        )
+    return rows
+
+
+CLIP_HEADERS = [
+    "variant",
+    "runs",
+    "binding fraction, first half",
+    "binding fraction, whole run",
+    "DWC per-dim clip fraction",
+    "approx. KL",
+    "alpha_IS",
+    "J_IS",
+    "grad norm (before clipping)",
+    "reused batches",
+]
+
+
 def _variant_rows(data: StudyData) -> list[list[str]]:
     rows = []
-    for v in VARIANTS:
+    for v in _trained(data):
         runs = data.runs.get(v.key, [])
         failed = sum(1 for r in data.failed if r.variant == v.key)
         if not runs:
@@ -117,7 +186,7 @@ def _variant_rows(data: StudyData) -> list[list[str]]:
                 fmt_ci(stats.t_interval(list(data.final_return[v.key].values()))),
                 fmt_ci(stats.t_interval(list(data.final_value_loss[v.key].values()))),
                 fmt_ci(stats.t_interval([c.frames for c in conv.values()]), "frames"),
-                fmt_ci(stats.t_interval([c.seconds for c in conv.values()]), "s"),
+                fmt_ci(stats.t_interval(list(data.auc.get(v.key, {}).values()))),
                 f"{cens}/{len(conv)}",
             ]
         )
@@ -134,7 +203,7 @@ def _wallclock_rows(data: StudyData) -> list[list[str]]:
     }
     fpb = data.spec.frames_per_batch
     rows = []
-    for v in VARIANTS:
+    for v in _trained(data):
         conv = data.convergence.get(v.key, {})
         it = stats.t_interval([c.frames / fpb for c in conv.values()])
         sec = stats.t_interval([c.seconds for c in conv.values()])
@@ -165,7 +234,7 @@ def _scenario_text(sc: ScenarioConfig) -> str:
 def _scenario_rows(data: StudyData, scenario: str) -> list[list[str]]:
     per = data.scores.get(scenario, {})
     rows = []
-    for label in [v.key for v in VARIANTS] + list(BASELINES):
+    for label in [v.key for v in _trained(data)] + list(BASELINES):
         if label not in per:
             continue
         seeds = per[label]
@@ -188,6 +257,10 @@ def _scenario_rows(data: StudyData, scenario: str) -> list[list[str]]:
     return rows
 
 
+def _pct(x: float) -> str:
+    return f"{x:.2%}" if math.isfinite(x) else "n/a"
+
+
 def write_report(
     data: StudyData,
     claims: Sequence[Claim],
@@ -204,15 +277,19 @@ def write_report(
     n_runs = sum(len(r) for r in data.runs.values())
     counts = {v: sum(c.verdict == v for c in claims) for v in stats.VERDICTS}
     lines = [
-        f"# Reproduction study `{spec.name}`" + (" (quick mode)" if spec.quick else ""),
+        f"# Reproduction study `{spec.out.name}/{spec.name}`: regime `{spec.regime}`"
+        + (" (quick mode)" if spec.quick else ""),
         "",
         f"Paper: *Improved Reinforcement Learning Using Stability Augmentation With Application "
         f"to Quadrotor Attitude Control*, Sec. IV. Generated by `scripts/reproduce.py` on "
         f"{meta.get('started', '?')}.",
         "",
         f"**Claims:** {counts[stats.HOLDS]} hold, {counts[stats.FAILS]} do not hold, "
-        f"{counts[stats.INCONCLUSIVE]} inconclusive (of {len(claims)}). "
-        f"{n_runs} finished runs, {len(data.failed)} failed.",
+        f"{counts[stats.INCONCLUSIVE]} inconclusive, {counts[stats.NOT_TESTED]} not tested, "
+        f"{counts[stats.NOT_MEASURED]} not measured (of {len(claims)}). "
+        f"{n_runs} finished runs, {len(data.failed)} failed. PPO's binding clip fraction "
+        f"over the first half of training: {_pct(ppo_binding(data))} (verdict rule cut "
+        f"{BINDING_CUT:.0%}); PPO-DWC in claims 1-3 and 6: {DISPLAY[primary_dwc(data)]}.",
     ]
     if spec.quick:
         lines += ["", f"> {QUICK_CAVEAT}"]
@@ -236,7 +313,8 @@ def write_report(
     lines += [
         "### Budget",
         "",
-        f"- {len(VARIANTS)} variants x {spec.seeds} seeds, {spec.jobs} parallel jobs with one "
+        f"- {len(_trained(data))} variants x up to {spec.seeds} seeds, {spec.jobs} parallel "
+        "jobs with one "
         f"torch thread each; {spec.run_frames:,} frames per run = {spec.iterations} iterations "
         f"of {fpb:,} frames (training overrides: `{' '.join(spec.train_overrides)}`).",
         f"- Measured: {mean_fps / 1e3:.1f}k frames/s per run (mean over runs; range "
@@ -264,7 +342,7 @@ def write_report(
         "",
         "## Statistical rule",
         "",
-        RULE_TEXT.format(level=spec.level),
+        RULE_TEXT.format(level=spec.level, cut=BINDING_CUT),
         "",
         "### Convergence",
         "",
@@ -272,18 +350,22 @@ def write_report(
     rule = spec.convergence
     T, r_lo, r_hi = data.threshold
     lines += [
-        f"A run has converged at the first logged frame from which its `return_mean` "
+        "Convergence is measured on `eval_return`: every few iterations the training "
+        "callback flies the policy's mean from a fixed set of 64 start attitudes (the same "
+        "in every run) for one episode and logs the mean return (quadrl.training.convergence); "
+        "runs without it fall back to the training `return_mean`. The first episodes of the "
+        "training envs start at random step counts (`env.stagger_start`), so episode ends "
+        "are spread over time. "
+        f"A run has converged at the first logged frame from which that curve "
         f"(trailing mean over {rule.smooth_fraction:.0%} of the run's frames) stays >= T to "
-        f"the end. T is common to all variants (one reward): T = R_lo + "
+        f"the end. T is common to all variants of the regime (one reward): T = R_lo + "
         f"{rule.fraction:g} (R_hi - R_lo), R_lo = {fmt(r_lo)} the lowest smoothed return of "
         f"any run, R_hi = {fmt(r_hi)} the lowest across variants of the seed-mean final return "
         f"(mean over the last {rule.final_fraction:.0%} of the frames): **T = {fmt(T)}**. A run "
         f"that never stays above T is censored at its budget. Seconds to convergence are the "
-        f"training loop's wall-clock at that frame. Caveat: `return_mean` is the mean over the "
-        "last num_envs finished episodes, and all envs start together, so for a run that "
-        "rarely crashes it changes only when a wave of episodes ends, once per episode length "
-        "(every ~8 iterations at the default 250-step episodes and 32 steps per iteration): "
-        "that bounds the time resolution of such runs.",
+        "training loop's wall-clock at that frame. The area under the curve (AUC) is the "
+        "curve's trapezoid area over the run divided by its frames (a mean level, higher is "
+        "better), paired by seed like every other comparison.",
         "",
     ]
     thresholds, sens = convergence_sensitivity(data)
@@ -325,6 +407,15 @@ def write_report(
             ],
         ),
         "",
+        "## Clip activity",
+        "",
+        "Per cell: mean over seeds [t-interval] of each run's mean over the first half of "
+        "training (binding) or over the whole run. Binding fraction: samples whose gradient "
+        "PPO's joint clip zeroes (for DWC: would zero at DWC's eps). DWC per-dim clip "
+        "fraction: clipped (sample, dimension) pairs.",
+        "",
+        md_table(CLIP_HEADERS, clip_rows(data)),
+        "",
         "## Training",
         "",
         md_table(
@@ -336,7 +427,7 @@ def write_report(
                 "final return",
                 "final value loss",
                 "frames to convergence",
-                "s to convergence",
+                "AUC (eval return)",
                 "censored",
             ],
             _variant_rows(data),
@@ -431,6 +522,152 @@ def write_report(
                 }
                 for c in claims
             ],
+        },
+    )
+    return out
+
+
+def _n_seeds(data: StudyData) -> str:
+    ns = sorted({len(data.runs.get(v.key, [])) for v in _trained(data)})
+    return f"n = {ns[0]}" if len(ns) == 1 else f"n = {ns[0]}-{ns[-1]}"
+
+
+def write_summary(
+    spec: StudySpec, results: Sequence[tuple[StudyData, Sequence[Claim]]], meta: dict[str, Any]
+) -> Path:
+    """``<study>/REPORT.md`` and ``claims.json``: every claim's verdict per regime, the clip
+    activity of every cell, the budgets and the wall time; the per-regime reports
+    (``<study>/<regime>/REPORT.md``) hold the findings, tables and figures."""
+    out = spec.study_dir / "REPORT.md"
+    regimes = [d.spec.regime for d, _ in results]
+    lines = [
+        f"# Reproduction study `{spec.name}`" + (" (quick mode)" if spec.quick else ""),
+        "",
+        "Paper: *Improved Reinforcement Learning Using Stability Augmentation With Application "
+        f"to Quadrotor Attitude Control*, Sec. IV. Generated by `scripts/reproduce.py` on "
+        f"{meta.get('started', '?')}. One sub-study per training regime (`conf/regime/`): "
+        + ", ".join(f"[`{r}`]({r}/REPORT.md)" for r in regimes)
+        + ".",
+        "",
+    ]
+    if spec.quick:
+        lines += [
+            "> Quick mode: a smoke-test budget. The numbers say nothing about the paper.",
+            "",
+        ]
+    header = ["#", "claim"] + [f"`{d.spec.regime}` ({_n_seeds(d)})" for d, _ in results]
+    by_id: dict[str, list[str]] = {}
+    titles: dict[str, str] = {}
+    for _, claims in results:
+        for c in claims:
+            titles[c.id] = c.title
+            by_id.setdefault(c.id, []).append(f"**{c.verdict}**")
+    lines += [
+        "## Verdicts per regime",
+        "",
+        md_table(header, [[i, titles[i], *by_id[i]] for i in titles]),
+        "",
+        RULE_TEXT.format(level=spec.level, cut=BINDING_CUT),
+        "",
+        "PPO's binding clip fraction over the first half of training (the verdict rule's "
+        "measure, mean over seeds): "
+        + "; ".join(f"`{d.spec.regime}` {_pct(ppo_binding(d))}" for d, _ in results)
+        + ".",
+        "",
+        "## Clip activity per cell",
+        "",
+        md_table(
+            ["regime", *CLIP_HEADERS],
+            [[d.spec.regime, *row] for d, _ in results for row in clip_rows(d)],
+        ),
+        "",
+        "## First primary finding of each claim",
+        "",
+    ]
+    rows = []
+    for d, claims in results:
+        for c in claims:
+            f = next((f for f in c.findings if f.primary), None)
+            if f is None:
+                continue
+            rows.append([d.spec.regime, f.key, f.name, f.measure, f.a, f.b, f.diff, f.verdict])
+    lines += [
+        md_table(["regime", "finding", "comparison", "measure", "A", "B", "d", "verdict"], rows),
+        "",
+        "## Budget and wall time",
+        "",
+    ]
+    budget_rows = []
+    for d, _ in results:
+        s = d.spec
+        runs = [r for rs in d.runs.values() for r in rs]
+        wall = float(np.mean([r.wall_time_s for r in runs])) if runs else math.nan
+        budget_rows.append(
+            [
+                s.regime,
+                f"{s.run_frames:,}",
+                f"{s.iterations} x {s.frames_per_batch:,}",
+                str(len(runs)),
+                str(len(d.failed)),
+                fmt(wall, "s"),
+                " ".join(s.train_overrides),
+            ]
+        )
+    lines += [
+        md_table(
+            [
+                "regime",
+                "frames per run",
+                "iterations x frames",
+                "finished runs",
+                "failed",
+                "wall per run",
+                "overrides",
+            ],
+            budget_rows,
+        ),
+        "",
+        f"- Seeds asked for: {spec.seeds} per cell; {spec.jobs} training jobs at a time, one "
+        "torch thread each"
+        + (
+            f"; no run started after {meta['max_train_s']:.0f} s of training"
+            f" ({meta['runs_not_started']} runs not started)"
+            if meta.get("max_train_s")
+            else ""
+        )
+        + ".",
+        f"- Load average (1 min) at the start: {meta.get('load_start', 'n/a')}, after "
+        f"training: {meta.get('load_after_train', 'n/a')}.",
+        "",
+        "```bash",
+        meta.get("command", ""),
+        "```",
+        "",
+        md_table(
+            ["phase", "wall time"],
+            [
+                [k, fmt(v, "s") if isinstance(v, float | int) else v]
+                for k, v in meta.get("phases", {}).items()
+            ],
+        ),
+        "",
+        md_table(["item", "value"], [[k, v] for k, v in meta.get("machine", {}).items()]),
+        "",
+    ]
+    out.write_text(portable("\n".join(lines), spec.study_dir))
+    write_json(
+        spec.study_dir / "claims.json",
+        {
+            "regimes": {
+                d.spec.regime: {
+                    "ppo_binding_fraction_first_half": ppo_binding(d),
+                    "seeds": {k: len(v) for k, v in d.runs.items()},
+                    "claims": [
+                        {"id": c.id, "title": c.title, "verdict": c.verdict} for c in claims
+                    ],
+                }
+                for d, claims in results
+            }
         },
     )
     return out

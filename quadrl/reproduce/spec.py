@@ -1,9 +1,10 @@
-"""What the reproduction study trains, evaluates and compares: variants, baselines,
-scenarios, budgets, the convergence rule and the paper's numbers (Sec. IV).
+"""What the reproduction study trains, evaluates and compares: training regimes,
+variants, baselines, scenarios, budgets, the convergence rule, the verdict rule and the
+paper's numbers (Sec. IV).
 
-Everything here is a plain value; :mod:`quadrl.reproduce.study` runs it. The default
-budget is sized for the full study (6 variants x 5 seeds) to finish in 30 min on a
-2-core machine; ``docs/reproduction.md`` gives the measurement behind it.
+Everything here is a plain value; :mod:`quadrl.reproduce.study` runs it. A study holds one
+sub-study per training regime (``conf/regime/``), each with every variant (a "cell" is a
+regime and a variant); ``docs/reproduction.md`` gives the budgets and their measurements.
 """
 
 from __future__ import annotations
@@ -31,22 +32,53 @@ class Variant:
     overrides: tuple[str, ...]
 
 
+_ON_POLICY = "algo.dwc.reuse=false"
 VARIANTS: tuple[Variant, ...] = (
     Variant("ppo", "PPO", ("algo=ppo",)),
-    Variant("ppo_dwc", "PPO-DWC", ("algo=ppo_dwc",)),
+    Variant("ppo_dwc", "PPO-DWC", ("algo=ppo_dwc", _ON_POLICY)),
+    Variant(
+        "ppo_dwc_nojis", "PPO-DWC (no J_IS)", ("algo=ppo_dwc", "algo.dwc.is_loss=false", _ON_POLICY)
+    ),
+    Variant("ppo_dwc_reuse", "PPO-DWC + reuse", ("algo=ppo_dwc", "algo.dwc.reuse=true")),
     Variant("ppo_pd-param_i", "PPO-PD (I)", ("algo=ppo_pd", "sas=param_i")),
     Variant("ppo_pd-param_ii", "PPO-PD (II)", ("algo=ppo_pd", "sas=param_ii")),
     Variant("ppo_pd-param_iii", "PPO-PD (III)", ("algo=ppo_pd", "sas=param_iii")),
-    Variant("ppo_dwc_pd-param_iii", "PPO-DWC-PD", ("algo=ppo_dwc_pd",)),
+    Variant("ppo_dwc_pd-param_iii", "PPO-DWC-PD", ("algo=ppo_dwc_pd", _ON_POLICY)),
 )
+"""Every cell of a regime. PPO-DWC + reuse is DISC as published (Algorithm 1 line 9: the
+last 64 batches reused while near-on-policy); the other DWC variants are on-policy. Each
+variant is its own Hydra multirun over the seeds (a sweep is a Cartesian product)."""
 
-SWEEPS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("sweep_a", ("algo=ppo,ppo_dwc,ppo_dwc_pd",)),
-    ("sweep_b", ("algo=ppo_pd", "sas=param_i,param_ii,param_iii")),
-)
-"""Two Hydra multiruns whose union is :data:`VARIANTS` (a Hydra sweep is a Cartesian
-product, and the six variants are not one). Each holds three variants, so with two jobs
-the two sweeps run side by side, one job each, and finish together."""
+
+@dataclass(frozen=True)
+class RegimeBudget:
+    """A regime's iteration size and default budget in the study.
+
+    Attributes:
+        name: the ``conf/regime/`` option.
+        frames_per_batch: frames per iteration (what the regime sets).
+        iterations: default iterations per run.
+        convergence_every: iterations between convergence evaluations.
+    """
+
+    name: str
+    frames_per_batch: int
+    iterations: int
+    convergence_every: int
+
+
+REGIMES: dict[str, RegimeBudget] = {
+    "paper": RegimeBudget("paper", 2048, 40, 2),
+    "disc": RegimeBudget("disc", 2048, 40, 2),
+    "default": RegimeBudget("default", 32_768, 100, 4),
+}
+"""Study budgets per regime (docs/reproduction.md gives the cost measurements)."""
+
+BINDING_CUT = 0.05
+"""The verdict rule: a claim about DWC is tested in a regime only if PPO's binding clip
+fraction (``zero_grad_fraction_joint``, mean over the first half of the iterations and
+over seeds) is at least this; elsewhere PPO's clip hardly acts, DWC and PPO optimise
+nearly the same objective, and the claim is "not tested"."""
 
 BASELINES: dict[str, str] = {
     "pd-param_i": "PD I alone",
@@ -70,7 +102,12 @@ NO_TRAJECTORIES = frozenset({"robustness_grid"})
 """Scenarios whose ``trajectories.npz`` is not kept (120 runs each; only the summary is
 used)."""
 
-TRAIN_OVERRIDES: tuple[str, ...] = ("logger=csv", "progress=false", "eval.enabled=false")
+TRAIN_OVERRIDES: tuple[str, ...] = (
+    "logger=csv",
+    "progress=false",
+    "eval.enabled=false",
+    "env.stagger_start=true",
+)
 QUICK_TRAIN_OVERRIDES: tuple[str, ...] = (
     "env.num_envs=128",
     "collector.frames_per_batch=4096",
@@ -80,10 +117,19 @@ FULL_FRAMES_PER_BATCH = 32_768  # conf/config.yaml
 QUICK_FRAMES_PER_BATCH = 4096
 
 FULL_FRAMES = 100 * FULL_FRAMES_PER_BATCH
-"""3,276,800 frames (100 iterations) per run: 15 runs back to back per core at about
-45 k frames/s and 1 torch thread is about 20 min, which leaves the 30 min budget room
-for start-up, evaluation and a busier machine (docs/reproduction.md)."""
+"""3,276,800 frames (100 iterations): the default regime's budget per run."""
 QUICK_FRAMES = 10 * QUICK_FRAMES_PER_BATCH
+QUICK_REGIMES = ("default",)
+QUICK_VARIANTS = (
+    "ppo",
+    "ppo_dwc",
+    "ppo_dwc_reuse",
+    "ppo_pd-param_i",
+    "ppo_pd-param_ii",
+    "ppo_pd-param_iii",
+    "ppo_dwc_pd-param_iii",
+)
+"""``--quick`` trains the variants every figure and claim needs (no J_IS-less DWC)."""
 
 LARGE_ARM_M = 0.9
 """Claim 3 compares on arm lengths >= this (m): where this repo's PID oscillates
@@ -94,8 +140,10 @@ LARGE_ARM_M = 0.9
 class ConvergenceRule:
     """Operational definition of "converged" (claims 1, 4, 6, 8).
 
-    A run has converged at the first logged frame from which its smoothed ``return_mean``
-    stays at or above a threshold common to all variants (they share one reward):
+    A run has converged at the first logged frame from which its smoothed ``eval_return``
+    (the deterministic evaluation from fixed starts, :mod:`quadrl.training.convergence`;
+    ``return_mean`` for runs without it) stays at or above a threshold common to all
+    variants of a regime (they share one reward):
     ``T = R_lo + fraction * (R_hi - R_lo)``, with ``R_lo`` the lowest smoothed value of
     any run and ``R_hi`` the lowest across variants of the seed-mean final return (mean
     of the points in the last ``final_fraction`` of the frames). Smoothing: trailing mean
@@ -175,12 +223,15 @@ class StudySpec:
         scenarios: evaluation scenarios by name.
         convergence: the convergence rule.
         level: confidence level of every interval.
+        regimes: the regimes of the study (top level), or the one regime of a sub-study.
+        regime: the sub-study's regime (``None`` for the top level).
+        variants: the variant keys trained in every regime.
     """
 
     name: str
     out: Path
     seeds: int
-    frames: int
+    frames: int | None
     jobs: int = 2
     quick: bool = False
     frames_per_batch: int = FULL_FRAMES_PER_BATCH
@@ -190,22 +241,38 @@ class StudySpec:
     )
     convergence: ConvergenceRule = field(default_factory=ConvergenceRule)
     level: float = 0.95
+    regimes: tuple[str, ...] = ("paper", "disc", "default")
+    regime: str | None = None
+    variants: tuple[str, ...] = tuple(v.key for v in VARIANTS)
 
     def __post_init__(self) -> None:
+        bad = [r for r in self.regimes if r not in REGIMES]
+        if bad or not self.regimes:
+            raise ValueError(
+                f"--regimes={','.join(self.regimes)!r} is invalid: expected some of {list(REGIMES)}"
+            )
+        known = {v.key for v in VARIANTS}
+        if not self.variants or any(v not in known for v in self.variants):
+            raise ValueError(f"variants={self.variants!r} is invalid: expected some of {known}")
         if not self.name or "/" in self.name or self.name in (".", ".."):
             raise ValueError(f"--name={self.name!r} is invalid: expected a plain dir name")
         if self.seeds < 1:
             raise ValueError(f"--seeds={self.seeds!r} is invalid: expected >= 1")
         if self.jobs < 1:
             raise ValueError(f"--jobs={self.jobs!r} is invalid: expected >= 1")
-        if self.frames < self.frames_per_batch:
-            raise ValueError(
-                f"--frames={self.frames!r} is invalid: expected >= one iteration "
-                f"({self.frames_per_batch} frames)"
-            )
+        for regime in self.regimes:
+            fpb = self.regime_frames_per_batch(regime)
+            if self.frames is not None and self.frames < fpb:
+                raise ValueError(
+                    f"--frames={self.frames!r} is invalid: expected >= one iteration "
+                    f"({fpb} frames in regime {regime})"
+                )
 
     @property
     def iterations(self) -> int:
+        """Iterations per run (a sub-study; the top level has one count per regime)."""
+        if self.frames is None:
+            return REGIMES[self.regimes[0]].iterations
         return math.ceil(self.frames / self.frames_per_batch)
 
     @property
@@ -228,6 +295,33 @@ class StudySpec:
     @property
     def figures_dir(self) -> Path:
         return self.study_dir / "figures"
+
+    def regime_frames_per_batch(self, regime: str) -> int:
+        return self.frames_per_batch if self.quick else REGIMES[regime].frames_per_batch
+
+    def for_regime(self, regime: str) -> StudySpec:
+        """The sub-study of one regime, in ``<study>/<regime>/``: the regime's iteration
+        size, ``frames`` per run (the regime's default budget when ``frames`` is None) and
+        ``regime=<name>`` first among the overrides."""
+        budget = REGIMES[regime]
+        fpb = self.regime_frames_per_batch(regime)
+        frames = self.frames if self.frames is not None else budget.iterations * fpb
+        every = 1 if self.quick else budget.convergence_every
+        return replace(
+            self,
+            name=regime,
+            out=self.study_dir,
+            frames=frames,
+            frames_per_batch=fpb,
+            train_overrides=(f"regime={regime}",)
+            + self.train_overrides
+            + (f"eval.convergence_every={every}",),
+            regimes=(regime,),
+            regime=regime,
+        )
+
+    def sub_specs(self) -> list[StudySpec]:
+        return [self.for_regime(r) for r in self.regimes]
 
 
 QUICK_OUT = Path("outputs") / "reproduce"
@@ -253,9 +347,11 @@ def make_spec(
     frames: int | None = None,
     jobs: int = 2,
     quick: bool = False,
+    regimes: tuple[str, ...] | None = None,
 ) -> StudySpec:
     """The default (paper) study, or with ``quick`` the smoke-test one; ``None`` = the
-    preset's value (``reports/paper``; quick: ``outputs/reproduce/quick-<time>``)."""
+    preset's value (``frames``: each regime's own budget, :data:`REGIMES`; ``out``:
+    ``reports``; quick: ``outputs/reproduce/quick-<time>``)."""
     if quick:
         out = Path(out) if out is not None else QUICK_OUT
         return StudySpec(
@@ -268,11 +364,14 @@ def make_spec(
             frames_per_batch=QUICK_FRAMES_PER_BATCH,
             train_overrides=TRAIN_OVERRIDES + QUICK_TRAIN_OVERRIDES,
             scenarios=_quick_scenarios(),
+            regimes=regimes or QUICK_REGIMES,
+            variants=QUICK_VARIANTS,
         )
     return StudySpec(
         name=name or "paper",
         out=Path(out) if out is not None else Path("reports"),
-        seeds=seeds if seeds is not None else 5,
-        frames=frames if frames is not None else FULL_FRAMES,
+        seeds=seeds if seeds is not None else 10,
+        frames=frames,
         jobs=jobs,
+        regimes=regimes or tuple(REGIMES),
     )

@@ -28,7 +28,13 @@ from quadrl.evaluation.metrics import student_t_quantile
 HOLDS = "holds"
 FAILS = "does not hold"
 INCONCLUSIVE = "inconclusive"
-VERDICTS = (HOLDS, FAILS, INCONCLUSIVE)
+NOT_TESTED = "not tested"
+"""The mechanism a claim is about did not act in that regime (the verdict rule,
+:data:`quadrl.reproduce.spec.BINDING_CUT`), or the quantity was not measured."""
+NOT_MEASURED = "not measured"
+"""Seconds (claim 8) when the runs shared the machine with other jobs."""
+VERDICTS = (HOLDS, FAILS, INCONCLUSIVE, NOT_TESTED, NOT_MEASURED)
+_UNTESTED = (NOT_TESTED, NOT_MEASURED)
 
 
 @dataclass(frozen=True)
@@ -70,8 +76,12 @@ def verdict(ci: Interval) -> str:
 
 def combine(verdicts: Iterable[str]) -> str:
     """A claim made of parts: ``holds`` if every part holds, ``does not hold`` if any part
-    does not, else ``inconclusive`` (also for no parts)."""
+    does not, else ``inconclusive`` (also for no parts); ``not tested`` when every part is
+    not tested (parts not tested are otherwise left out)."""
     vs = list(verdicts)
+    if vs and all(v in _UNTESTED for v in vs):
+        return NOT_MEASURED if all(v == NOT_MEASURED for v in vs) else NOT_TESTED
+    vs = [v for v in vs if v not in _UNTESTED]
     if vs and all(v == HOLDS for v in vs):
         return HOLDS
     if any(v == FAILS for v in vs):

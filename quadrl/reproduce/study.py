@@ -26,7 +26,8 @@ class StudyError(RuntimeError):
 
 
 def _spec_from_runs(spec: StudySpec, records: list[Any]) -> StudySpec:
-    """With ``--skip-train``: the seeds, frames and iteration size the runs were made with."""
+    """With ``--skip-train``: the seeds, frames and iteration size a regime's runs were
+    made with."""
     from omegaconf import OmegaConf
 
     ok = [r for r in records if r.ok]
@@ -36,9 +37,20 @@ def _spec_from_runs(spec: StudySpec, records: list[Any]) -> StudySpec:
     return replace(spec, seeds=seeds, frames=frames, frames_per_batch=fpb)
 
 
-def run_study(spec: StudySpec, skip_train: bool = False, command: str = "") -> int:
+def run_study(
+    spec: StudySpec,
+    skip_train: bool = False,
+    command: str = "",
+    max_train_s: float | None = None,
+    train_only: bool = False,
+    resume_train: bool = False,
+) -> int:
     """Run every phase; returns the exit status (0: complete, 1: report written but some
     run, evaluation or figure failed).
+
+    Training runs every regime's cells first (``spec.jobs`` at a time, no new run after
+    ``max_train_s``); then each regime is evaluated, analysed and reported in
+    ``<study>/<regime>/``, and ``<study>/REPORT.md`` sums the regimes up.
 
     Raises:
         StudyError: a new study would write into existing runs, or there is nothing to
@@ -53,12 +65,11 @@ def run_study(spec: StudySpec, skip_train: bool = False, command: str = "") -> i
     phases: dict[str, Any] = {}
     load_start = _load()
     sweeps: list[dict[str, Any]] = []
+    subs = spec.sub_specs()
     t_all = time.perf_counter()
     if skip_train:
-        records = discover_runs(spec.runs_dir)
-        if not any(r.ok for r in records):
-            raise StudyError(f"--skip-train: no finished runs under {spec.runs_dir}")
-        spec = _spec_from_runs(spec, records)
+        if not any(r.ok for sub in subs for r in discover_runs(sub.runs_dir)):
+            raise StudyError(f"--skip-train: no finished runs under {spec.study_dir}")
         earlier = prev.get("phases", {}).get("train")
         phases["train"] = (
             f"skipped (earlier: {earlier:.0f} s)" if isinstance(earlier, int | float) else "skipped"
@@ -68,13 +79,13 @@ def run_study(spec: StudySpec, skip_train: bool = False, command: str = "") -> i
             portable(shlex.join(c), spec.study_dir) for c in sweep_commands(spec)
         ]
     else:
-        if discover_runs(spec.runs_dir):
+        if not resume_train and any(discover_runs(sub.runs_dir) for sub in subs):
             raise StudyError(
-                f"{spec.runs_dir} already holds runs: re-report them with --skip-train, or "
+                f"{spec.study_dir} already holds runs: re-report them with --skip-train, or "
                 "choose another --name (or remove that dir)"
             )
         t0 = time.perf_counter()
-        outcomes = run_sweeps(spec)
+        outcomes = run_sweeps(spec, max_train_s=max_train_s, resume=resume_train)
         phases["train"] = time.perf_counter() - t0
         sweeps = [
             {
@@ -86,55 +97,97 @@ def run_study(spec: StudySpec, skip_train: bool = False, command: str = "") -> i
             for o in outcomes
         ]
         cmds = [s["command"] for s in sweeps]
-        records = discover_runs(spec.runs_dir)
-        if not any(r.ok for r in records):
-            _write_meta(meta_path, spec, phases, sweeps, command, started, [])
-            raise StudyError(f"no run finished; see the sweep logs in {spec.study_dir / 'logs'}")
+        # written now so that a later phase's failure leaves the training record for --skip-train
+        _write_meta(meta_path, spec, phases, sweeps, command, started, [])
+        if not any(r.ok for sub in subs for r in discover_runs(sub.runs_dir)):
+            raise StudyError(f"no run finished; see the logs in {spec.study_dir / 'logs'}")
+        if train_only:
+            print(f"trained in {phases['train']:.0f} s; report with --skip-train")
+            return 1 if any(s["returncode"] != 0 for s in sweeps) else 0
     load_after_train = _load()
     from quadrl.reproduce.claims import evaluate_claims
     from quadrl.reproduce.data import load_study
     from quadrl.reproduce.evaluate import evaluate_all
     from quadrl.reproduce.figures import make_figures
-    from quadrl.reproduce.report import claims_text_table, machine_info, write_report
+    from quadrl.reproduce.report import (
+        claims_text_table,
+        machine_info,
+        write_report,
+        write_summary,
+    )
 
-    t0 = time.perf_counter()
-    outcomes_eval = evaluate_all(spec, records)
-    phases["evaluate"] = time.perf_counter() - t0
-    eval_errors = [o for o in outcomes_eval if o["error"]]
-
-    t0 = time.perf_counter()
-    data = load_study(spec, records)
-    claims = evaluate_claims(data)
-    phases["analyse"] = time.perf_counter() - t0
-
-    t0 = time.perf_counter()
-    figures = make_figures(data)
-    phases["figures"] = time.perf_counter() - t0
+    machine = machine_info()
+    results = []
+    problems = False
+    all_eval: list[dict[str, Any]] = []
+    for sub in subs:
+        records = discover_runs(sub.runs_dir)
+        if not any(r.ok for r in records):
+            log.warning("regime %s: no finished run", sub.regime)
+            continue
+        if skip_train:
+            sub = _spec_from_runs(sub, records)
+        t0 = time.perf_counter()
+        outcomes_eval = evaluate_all(sub, records)
+        phases[f"evaluate ({sub.regime})"] = time.perf_counter() - t0
+        eval_errors = [o for o in outcomes_eval if o["error"]]
+        all_eval += outcomes_eval
+        t0 = time.perf_counter()
+        data = load_study(sub, records)
+        claims = evaluate_claims(data, spec.jobs)
+        phases[f"analyse ({sub.regime})"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        figures = make_figures(data)
+        phases[f"figures ({sub.regime})"] = time.perf_counter() - t0
+        meta = {
+            "command": command,
+            "sweep_commands": [c for c in cmds if f"regime={sub.regime} " in c + " "],
+            "phases": phases,
+            "machine": machine,
+            "eval_errors": eval_errors,
+            "started": started.isoformat(timespec="seconds"),
+            "load_start": load_start,
+            "load_after_train": load_after_train,
+        }
+        report = write_report(data, claims, figures, meta)
+        results.append((data, claims))
+        print(f"\n[{sub.regime}] report: {report}")
+        print(claims_text_table(claims, quick=spec.quick))
+        problems = problems or bool(data.failed or eval_errors or any(f.error for f in figures))
     phases["total (report writing excluded)"] = time.perf_counter() - t_all
     if skip_train and isinstance(prev.get("phases", {}).get("train"), int | float):
         phases["total with the earlier training"] = (
             phases["total (report writing excluded)"] + prev["phases"]["train"]
         )
-    meta = {
-        "command": command,
-        "sweep_commands": cmds,
-        "phases": phases,
-        "machine": machine_info(),
-        "eval_errors": eval_errors,
-        "started": started.isoformat(timespec="seconds"),
-        "load_start": load_start,
-        "load_after_train": load_after_train,
-    }
-    report = write_report(data, claims, figures, meta)
-    _write_meta(meta_path, spec, phases, sweeps, command, started, outcomes_eval)
-    print(f"\nreport: {report}")
+    if not results:
+        raise StudyError(f"no regime of {spec.study_dir} has a finished run")
+    summary = write_summary(
+        spec,
+        results,
+        {
+            "command": command,
+            "phases": phases,
+            "machine": machine,
+            "started": started.isoformat(timespec="seconds"),
+            "load_start": load_start,
+            "load_after_train": load_after_train,
+            "max_train_s": max_train_s,
+            "runs_not_started": _not_started(spec, sweeps) if not skip_train else None,
+        },
+    )
+    _write_meta(meta_path, spec, phases, sweeps, command, started, all_eval)
+    print(f"\nreport: {summary}")
     for k, v in phases.items():
         print(f"  {k}: {v:.1f} s" if isinstance(v, float) else f"  {k}: {v}")
-    print("\n" + claims_text_table(claims, quick=spec.quick))
-    problems = bool(data.failed or eval_errors or any(f.error for f in figures))
     if not skip_train:
         problems = problems or any(s["returncode"] != 0 for s in sweeps)
     return 1 if problems else 0
+
+
+def _not_started(spec: StudySpec, sweeps: list[dict[str, Any]]) -> int:
+    from quadrl.reproduce.sweep import train_jobs
+
+    return len(train_jobs(spec)) - len(sweeps)
 
 
 def _load() -> str:
@@ -165,12 +218,18 @@ def _write_meta(
             "spec": {
                 "name": spec.name,
                 "seeds": spec.seeds,
-                "frames": spec.run_frames,
-                "frames_per_batch": spec.frames_per_batch,
-                "iterations": spec.iterations,
+                "regimes": {
+                    sub.regime: {
+                        "frames": sub.run_frames,
+                        "frames_per_batch": sub.frames_per_batch,
+                        "iterations": sub.iterations,
+                        "train_overrides": list(sub.train_overrides),
+                    }
+                    for sub in spec.sub_specs()
+                },
+                "variants": list(spec.variants),
                 "jobs": spec.jobs,
                 "quick": spec.quick,
-                "train_overrides": list(spec.train_overrides),
             },
             "command": portable(command, spec.study_dir),
             "started": started.isoformat(timespec="seconds"),
@@ -194,12 +253,31 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         action="store_true",
         help="smoke-test budget (2 seeds, 10 small iterations, 4 s scenarios)",
     )
-    p.add_argument("--seeds", type=int, default=None, help="seeds per variant (default 5)")
+    p.add_argument("--seeds", type=int, default=None, help="seeds per cell (default 10)")
     p.add_argument(
         "--frames",
         type=int,
         default=None,
-        help="frames per run (default 3,276,800 = 100 iterations)",
+        help="frames per run in every regime (default: each regime's budget, "
+        "quadrl.reproduce.spec.REGIMES)",
+    )
+    p.add_argument(
+        "--regimes",
+        default=None,
+        help="comma-separated regimes (default paper,disc,default; --quick: default)",
+    )
+    p.add_argument(
+        "--variants",
+        default=None,
+        help="comma-separated variant keys trained in every regime (default: all, "
+        "quadrl.reproduce.spec.VARIANTS)",
+    )
+    p.add_argument(
+        "--max-train-s",
+        type=float,
+        default=None,
+        help="start no training run after this many seconds (the running ones finish); "
+        "the report counts the seeds each cell got",
     )
     p.add_argument(
         "--name",
@@ -213,6 +291,16 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "which git ignores)",
     )
     p.add_argument("--jobs", type=int, default=2, help="parallel jobs, 1 torch thread each")
+    p.add_argument(
+        "--resume-train",
+        action="store_true",
+        help="continue a study's training: runs that finished are kept and skipped",
+    )
+    p.add_argument(
+        "--train-only",
+        action="store_true",
+        help="stop after training (report later with --skip-train)",
+    )
     p.add_argument(
         "--skip-train",
         action="store_true",
@@ -234,15 +322,29 @@ def main(argv: list[str] | None = None) -> int:
         level=logging.INFO, format="[%(asctime)s][%(name)s][%(levelname)s] %(message)s"
     )
     try:
-        spec = make_spec(args.name, args.out, args.seeds, args.frames, args.jobs, args.quick)
-        hydra_path(spec.runs_dir)
+        regimes = tuple(r for r in args.regimes.split(",") if r) if args.regimes else None
+        spec = make_spec(
+            args.name, args.out, args.seeds, args.frames, args.jobs, args.quick, regimes
+        )
+        if args.variants:
+            spec = replace(spec, variants=tuple(v for v in args.variants.split(",") if v))
+        hydra_path(spec.study_dir)
+        if args.max_train_s is not None and not args.max_train_s > 0:
+            raise ValueError(f"--max-train-s={args.max_train_s!r} is invalid: expected > 0")
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     given = sys.argv[1:] if argv is None else argv
     command = shlex.join(["python", "scripts/reproduce.py", *given])
     try:
-        return run_study(spec, args.skip_train, command)
+        return run_study(
+            spec,
+            args.skip_train,
+            command,
+            args.max_train_s,
+            args.train_only,
+            args.resume_train,
+        )
     except StudyError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

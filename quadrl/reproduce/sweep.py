@@ -1,5 +1,6 @@
-"""Training phase: the Hydra multiruns of ``scripts/train.py`` with the local (joblib)
-launcher, run as subprocesses, and the discovery of the runs they wrote."""
+"""Training phase: one Hydra run of ``scripts/train.py`` (local launcher) per regime,
+variant and seed, run as subprocesses a few at a time, and the discovery of the runs they
+wrote."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from quadrl.reproduce.spec import SWEEPS, StudySpec
+from quadrl.reproduce.spec import VARIANTS, StudySpec
 
 log = logging.getLogger(__name__)
 
@@ -59,32 +60,49 @@ def _replace_path(text: str, path: str, shown: str) -> str:
     return re.sub(re.escape(path) + end, lambda _: shown, text)
 
 
-def split_jobs(jobs: int) -> tuple[int, int]:
-    """Parallel jobs of each of the two sweeps. With ``jobs >= 2`` they run side by side
-    with ``ceil`` and ``floor`` of half the jobs; with 1 one after the other, 1 job each."""
-    return (1, 1) if jobs == 1 else ((jobs + 1) // 2, jobs // 2)
+@dataclass(frozen=True)
+class TrainJob:
+    """One training run of the study: a cell (regime, variant) and a seed."""
+
+    regime: str
+    variant: str
+    seed: int
+    command: list[str]
+
+    @property
+    def tag(self) -> str:
+        return f"{self.regime}-{self.variant}-seed{self.seed}"
+
+
+def train_jobs(spec: StudySpec, python: str = sys.executable) -> list[TrainJob]:
+    """One ``python scripts/train.py -m hydra/launcher=local ...`` run per regime, variant
+    and seed, seed-major (every cell's seed 0 first, then seed 1...), so that a study cut
+    short by ``max_train_s`` still has about as many seeds in every cell. Runs go to
+    ``<study>/<regime>/runs/<variant>/<run>/``."""
+    by_key = {v.key: v for v in VARIANTS}
+    jobs = []
+    for seed in range(spec.seeds):
+        for sub in spec.sub_specs():
+            for key in spec.variants:
+                cmd = [
+                    python,
+                    str(TRAIN_SCRIPT),
+                    "-m",
+                    "hydra/launcher=local",
+                    "hydra.launcher.n_jobs=1",
+                    f"hydra.sweep.dir={hydra_path(sub.runs_dir / key)}",
+                    *by_key[key].overrides,
+                    f"seed={seed}",
+                    f"collector.total_frames={sub.run_frames}",
+                    *sub.train_overrides,
+                ]
+                jobs.append(TrainJob(str(sub.regime), key, seed, cmd))
+    return jobs
 
 
 def sweep_commands(spec: StudySpec, python: str = sys.executable) -> list[list[str]]:
-    """One ``python scripts/train.py -m hydra/launcher=local ...`` command per sweep."""
-    seeds = ",".join(str(s) for s in range(spec.seeds))
-    cmds = []
-    for n_jobs, (tag, overrides) in zip(split_jobs(spec.jobs), SWEEPS, strict=True):
-        cmds.append(
-            [
-                python,
-                str(TRAIN_SCRIPT),
-                "-m",
-                "hydra/launcher=local",
-                f"hydra.launcher.n_jobs={n_jobs}",
-                f"hydra.sweep.dir={hydra_path(spec.runs_dir / tag)}",
-                *overrides,
-                f"seed={seeds}",
-                f"collector.total_frames={spec.run_frames}",  # whole iterations: no rounding
-                *spec.train_overrides,
-            ]
-        )
-    return cmds
+    """The command lines of :func:`train_jobs`."""
+    return [j.command for j in train_jobs(spec, python)]
 
 
 def _child_env() -> dict[str, str]:
@@ -109,40 +127,65 @@ class SweepOutcome:
     wall_time_s: float
 
 
-def run_sweeps(spec: StudySpec, python: str = sys.executable) -> list[SweepOutcome]:
-    """Run the training sweeps (side by side when ``spec.jobs >= 2``) and wait for them.
+def finished(spec: StudySpec, job: TrainJob) -> bool:
+    """The job's run already finished (a ``train_summary.json`` in its run dir)."""
+    runs = spec.for_regime(job.regime).runs_dir / job.variant
+    return any(runs.glob(f"*_seed{job.seed}/train_summary.json"))
 
-    Each sweep's output goes to ``<study>/logs/<sweep>.log``. A sweep that exits non-zero
-    is reported in the outcome, not raised: the runs it finished are still used. If this
-    process is interrupted, the sweeps it started are terminated.
+
+def run_sweeps(
+    spec: StudySpec,
+    python: str = sys.executable,
+    max_train_s: float | None = None,
+    resume: bool = False,
+) -> list[SweepOutcome]:
+    """Run the training jobs, ``spec.jobs`` at a time, and wait for them.
+
+    Each job's output goes to ``<study>/logs/<tag>.log``. A job that exits non-zero is
+    reported in the outcome, not raised: the runs that finished are still used. With
+    ``max_train_s``, no job starts after that many seconds (the running ones finish); the
+    ones not started are left out (returncode ``None`` is not recorded). If this process is
+    interrupted, the jobs it started are terminated. With ``resume``, jobs whose run
+    finished earlier are skipped.
     """
     logs = spec.study_dir / "logs"
     logs.mkdir(parents=True, exist_ok=True)
-    groups = [list(zip(sweep_commands(spec, python), SWEEPS, strict=True))]
-    if spec.jobs < 2:
-        groups = [[item] for item in groups[0]]  # one after the other
+    pending = [j for j in train_jobs(spec, python) if not (resume and finished(spec, j))]
     outcomes: list[SweepOutcome] = []
-    for group in groups:
-        running = []
-        try:
-            for cmd, (tag, _) in group:
-                path = logs / f"{tag}.log"
-                log.info("training: %s", shlex.join(cmd))
+    running: list[tuple[subprocess.Popen, TrainJob, Path, float]] = []
+    t_start = time.perf_counter()
+    try:
+        while pending or running:
+            late = max_train_s is not None and time.perf_counter() - t_start > max_train_s
+            if late and pending:
+                log.warning("max_train_s reached: %d runs not started", len(pending))
+                pending = []
+            while pending and len(running) < spec.jobs:
+                job = pending.pop(0)
+                path = logs / f"{job.tag}.log"
+                log.info("training: %s", shlex.join(job.command))
                 with path.open("wb") as f:
                     proc = subprocess.Popen(
-                        cmd, cwd=ROOT, stdout=f, stderr=subprocess.STDOUT, env=_child_env()
+                        job.command, cwd=ROOT, stdout=f, stderr=subprocess.STDOUT, env=_child_env()
                     )
-                running.append((proc, cmd, path, time.perf_counter()))
-            for proc, cmd, path, t0 in running:
-                rc = proc.wait()
-                outcomes.append(SweepOutcome(shlex.join(cmd), rc, path, time.perf_counter() - t0))
+                running.append((proc, job, path, time.perf_counter()))
+            time.sleep(0.2)
+            for item in list(running):
+                proc, job, path, t0 = item
+                rc = proc.poll()
+                if rc is None:
+                    continue
+                running.remove(item)
+                outcomes.append(
+                    SweepOutcome(shlex.join(job.command), rc, path, time.perf_counter() - t0)
+                )
                 if rc != 0:
-                    log.error("sweep exited with %d, see %s", rc, path)
-        finally:
-            for proc, *_ in running:
-                if proc.poll() is None:
-                    proc.terminate()
-                    proc.wait()
+                    log.error("training job exited with %d, see %s", rc, path)
+    finally:
+        for proc, *_ in running:
+            if proc.poll() is None:
+                proc.terminate()
+                proc.wait()
     return outcomes
 
 

@@ -95,6 +95,9 @@ class LoadedPolicy:
         config: the training run's config.
         name: the variant trained, e.g. ``ppo_dwc_pd-param_iii``.
         frames: frames the policy was trained on.
+
+    A policy trained with observation normalisation carries it (frozen at the
+    checkpoint's statistics): it reads the env's raw ``"observation"``.
     """
 
     policy: TensorDictSequential
@@ -114,16 +117,39 @@ class LoadedPolicy:
             device,
             num_envs=num_envs,
             track_returns=False,
+            normalize=False,
             **kwargs,
         )
 
 
-def deterministic_policy(actor) -> TensorDictSequential:
-    """The actor's mean as a deterministic policy: ``"observation" -> "action"``."""
+def deterministic_policy(actor, obs_norm: dict[str, Any] | None = None) -> TensorDictSequential:
+    """The actor's mean as a deterministic policy: ``"observation" -> "action"``.
+
+    Args:
+        actor: the trained actor.
+        obs_norm: the checkpoint's ``"obs_norm"`` entry (see
+            :func:`quadrl.transforms.normalization.observation_norm_state`); when given, the
+            raw ``"observation"`` is normalised first (into ``"observation_norm"``, which
+            the actor's head reads instead).
+    """
     head = actor.module[0] if hasattr(actor, "module") else actor
-    return TensorDictSequential(
-        head, TensorDictModule(nn.Identity(), in_keys=[keys.LOC], out_keys=["action"])
+    mean = TensorDictModule(nn.Identity(), in_keys=[keys.LOC], out_keys=["action"])
+    if obs_norm is None:
+        return TensorDictSequential(head, mean)
+    from quadrl.transforms.normalization import ObservationNormalizer
+
+    norm = TensorDictModule(
+        ObservationNormalizer.from_state(obs_norm),
+        in_keys=[keys.OBSERVATION],
+        out_keys=[OBSERVATION_NORM],
     )
+    inner = head.module if isinstance(head, TensorDictModule) else head
+    net = TensorDictModule(inner, in_keys=[OBSERVATION_NORM], out_keys=[keys.LOC, keys.SCALE])
+    return TensorDictSequential(norm, net, mean)
+
+
+OBSERVATION_NORM = "observation_norm"
+"""(*B, 6) the normalised observation a policy trained with ``env.obs_norm`` reads."""
 
 
 def load_policy(path: str | Path, device: str | torch.device = "cpu") -> LoadedPolicy:
@@ -132,7 +158,7 @@ def load_policy(path: str | Path, device: str | torch.device = "cpu") -> LoadedP
 
     payload = load_checkpoint(path, map_location=device)
     cfg = config_from_checkpoint(payload)
-    env = make_env(cfg.env, cfg.sas, "cpu", num_envs=1, track_returns=False)
+    env = make_env(cfg.env, cfg.sas, "cpu", num_envs=1, track_returns=False, normalize=False)
     actor = build_actor(env.action_spec, input_dims(env)[0], **model_kwargs(cfg.model))
     try:
         actor.load_state_dict(payload["actor"])
@@ -140,6 +166,9 @@ def load_policy(path: str | Path, device: str | torch.device = "cpu") -> LoadedP
         detail = " ".join(str(err).split())[:300]
         raise CheckpointError(f"checkpoint {path} does not match its config: {detail}") from None
     actor.to(device)
-    policy = deterministic_policy(actor)
+    obs_norm = payload.get("obs_norm")
+    if cfg.env.obs_norm and obs_norm is None:
+        raise ValueError(f"{path}: trained with env.obs_norm but the checkpoint has no obs_norm")
+    policy = deterministic_policy(actor, obs_norm).to(device)
     policy.eval()
     return LoadedPolicy(policy=policy, config=cfg, name=cfg.variant, frames=int(payload["frames"]))

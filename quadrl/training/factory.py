@@ -15,6 +15,7 @@ from quadrl.controllers.laws import PDGains
 from quadrl.dynamics import NonidealParams, QuadrotorParams
 from quadrl.envs import QuadrotorAttitudeEnv
 from quadrl.transforms import StabilityAugmentationTransform
+from quadrl.transforms.normalization import ReturnScaling, observation_normalization
 
 
 def make_params(cfg: ParamsConfig, **overrides: Any) -> QuadrotorParams:
@@ -89,6 +90,7 @@ def make_base_env(
         "observe_action": cfg.observe_action,
         "privileged": cfg.privileged_critic,
         "action_rate_penalty": cfg.action_rate_penalty,
+        "stagger_start": cfg.stagger_start,
     }
     kwargs.update(env_overrides)
     overrides = dict(params_overrides or {})
@@ -109,12 +111,17 @@ def make_env(
     device: str | torch.device = "cpu",
     seed: int | None = None,
     track_returns: bool = True,
+    normalize: bool = True,
+    gamma: float = 0.99,
     **kwargs: Any,
 ) -> TransformedEnv:
     """Training/evaluation env: the bare env, the SAS transform if enabled (fused into the
     env step when ``sas_cfg.fused``: the same numbers, less per-step work), the observation
-    history (``CatFrames`` of ``env.history`` frames) if asked for, and a ``RewardSum`` that
-    writes ``"episode_reward"``."""
+    history (``CatFrames`` of ``env.history`` frames) if asked for, a ``RewardSum`` that
+    writes ``"episode_reward"`` (of the raw reward), then, with ``normalize`` and as the config
+    asks, observation normalisation and return scaling of the reward
+    (:mod:`quadrl.transforms.normalization`; ``gamma`` is the tracked return's discount).
+    Evaluation passes ``normalize=False``: the loaded policy normalises its own input."""
     base = make_base_env(env_cfg, device, seed, **kwargs)
     transforms: list[Any] = []
     sas = make_sas(sas_cfg)
@@ -129,14 +136,18 @@ def make_env(
         )
     if track_returns:
         transforms.append(RewardSum())
+    if normalize and env_cfg.obs_norm:
+        transforms += observation_normalization(env_cfg.obs_norm_clip)
+    if normalize and env_cfg.reward_scaling:
+        transforms.append(ReturnScaling(base.num_envs, gamma, env_cfg.reward_scaling_clip))
     return TransformedEnv(base, Compose(*transforms))
 
 
 def make_loss(algo: AlgoConfig, actor, critic) -> LossModule:
-    """``ClipPPOLoss`` (joint ratio; :class:`~quadrl.objectives.lean.LeanClipPPOLoss`, the
-    same loss on the lean path) or :class:`DimensionWiseClipPPOLoss` (DISC)."""
+    """:class:`~quadrl.objectives.ppo.ClipPPOLossWithDiagnostics` (TorchRL's ``ClipPPOLoss``
+    on the lean path, joint ratio, plus the binding clip fraction) or
+    :class:`DimensionWiseClipPPOLoss` (DISC, at ``algo.dwc_clip_epsilon``)."""
     common: dict[str, Any] = {
-        "clip_epsilon": algo.clip_epsilon,
         "entropy_bonus": algo.entropy_coeff > 0,
         "entropy_coeff": algo.entropy_coeff,
         "critic_coeff": algo.critic_coeff,
@@ -145,15 +156,16 @@ def make_loss(algo: AlgoConfig, actor, critic) -> LossModule:
         "clip_value": algo.clip_value,
     }
     if algo.loss == "clip":
-        from quadrl.objectives.lean import LeanClipPPOLoss
+        from quadrl.objectives.ppo import ClipPPOLossWithDiagnostics
 
-        return LeanClipPPOLoss(actor, critic, **common)
+        return ClipPPOLossWithDiagnostics(actor, critic, clip_epsilon=algo.clip_epsilon, **common)
     from quadrl.objectives import DimensionWiseClipPPOLoss
 
     d = algo.dwc
     return DimensionWiseClipPPOLoss(
         actor,
         critic,
+        clip_epsilon=algo.dwc_clip_epsilon,
         aggregation=d.aggregation,
         self_normalize=d.self_normalize,
         is_loss=d.is_loss,

@@ -29,12 +29,14 @@ from quadrl.config import ConfigError, TrainConfig
 from quadrl.errors import CheckpointError
 from quadrl.models import build_actor, build_critic, collection_policy, input_dims
 from quadrl.objectives import ON_POLICY
+from quadrl.objectives.loss import IS_TRACE
 from quadrl.training.checkpoint import CHECKPOINT_NAME, load_checkpoint, save_checkpoint
 from quadrl.training.factory import make_env, make_loss, model_kwargs
 from quadrl.training.guard import check_finite
 from quadrl.training.logger import RunLogger, route_torchrl_logging, truncate_csv
 from quadrl.training.schedule import LinearDecay
 from quadrl.training.threads import AUTO, apply_threads
+from quadrl.transforms.normalization import observation_norm_state
 
 log = logging.getLogger(__name__)
 
@@ -83,7 +85,7 @@ def train(
     torch.manual_seed(cfg.seed)
 
     payload = load_checkpoint(cfg.resume, map_location=device) if cfg.resume else None
-    env = make_env(cfg.env, cfg.sas, device, seed=cfg.seed)
+    env = make_env(cfg.env, cfg.sas, device, seed=cfg.seed, gamma=cfg.algo.gamma)
     obs_dim, privileged_dim = input_dims(env)
     actor = build_actor(env.action_spec, obs_dim, **model_kwargs(cfg.model)).to(device)
     critic = build_critic(
@@ -168,6 +170,13 @@ def train(
             gamma=cfg.algo.gamma,
             lmbda=cfg.algo.lmbda,
         )
+    evaluator = None
+    if cfg.eval.convergence_every > 0:
+        from quadrl.training.convergence import ConvergenceEvaluator
+
+        evaluator = ConvergenceEvaluator(
+            cfg.env, cfg.sas, cfg.eval.convergence_starts, cfg.eval.convergence_seed, device
+        )
     logger = RunLogger(
         cfg.logger,
         run_dir,
@@ -195,8 +204,8 @@ def train(
                 apply_threads(AUTO)
             env.base_env.check_actions()  # on CUDA the per-step check is deferred to here
             if cfg.optim.anneal_lr:
-                for group in optim.param_groups:
-                    group["lr"] = schedule.lr(iteration)
+                for group in optim.param_groups:  # the floor: DISC l. 397
+                    group["lr"] = max(cfg.optim.lr_min, schedule.lr(iteration))
             stats = _update(cfg, batch, advantage, loss_module, optim, replay, reuse, loss_fn)
             # before anything is logged or saved: a NaN must not replace the last good state
             check_finite(stats, loss_module, iteration + 1, ckpt_path, saved_iteration)
@@ -212,6 +221,10 @@ def train(
                 update_time_s=time.perf_counter() - t_update,
                 lr=optim.param_groups[0]["lr"],
             )
+            if evaluator is not None and (
+                iteration % cfg.eval.convergence_every == 0 or iteration == n_iters
+            ):
+                stats.update(evaluator(actor, observation_norm_state(env.transform)))
             history.append(stats)
             if iteration % cfg.logger.log_every == 0 or iteration == n_iters:
                 logger.log(stats, step=frames)
@@ -260,6 +273,7 @@ _LOSS_KEYS = (
     "value_target",
     "state_value",
     ON_POLICY,
+    IS_TRACE,
 )
 
 
@@ -271,44 +285,54 @@ def _update(
     ``loss_fn`` computes the loss terms of a minibatch (default ``loss_module``; the
     ``torch.compile`` d module with ``compile: true``).
 
-    With DISC's batch reuse (``reuse`` a :class:`BatchReuseBuffer`), the minibatches are
-    drawn from this batch plus the recent batches still close to the current policy, with
-    truncated-IS GAE advantages; the number of minibatches per epoch grows accordingly.
+    With DISC's batch reuse (``reuse`` a :class:`BatchReuseBuffer`), every epoch still has
+    ``num_minibatches`` gradient steps; each minibatch holds ``frames_per_batch /
+    num_minibatches`` samples of this batch plus as many per kept old batch, drawn with
+    replacement (:class:`quadrl.objectives.reuse.ReuseSampler`, DISC l. 462-485).
     """
     extra: dict[str, float] = {}
+    sampler = None
     if reuse is None:
         with torch.no_grad():
             advantage(batch)
         data = batch.reshape(-1)
     else:
+        from quadrl.objectives.reuse import ReuseSampler
+
         reuse.add(batch)
         data = reuse.gather(loss_module.actor_network, loss_module.critic_network)
         extra["reused_batches"] = float(len(data) // batch.numel() - 1)
+    loss_keys = _LOSS_KEYS if cfg.algo.dwc.is_weighted_advantage else _LOSS_KEYS[:-1]
     # only what the losses read: indexing a minibatch out of every collected key costs more
-    data = data.select(*_LOSS_KEYS, strict=False)
-    if len(data) > replay.storage.max_size:
-        replay = ReplayBuffer(
-            storage=LazyTensorStorage(len(data), device=data.device),
-            sampler=SamplerWithoutReplacement(),
-            batch_size=replay.batch_size,
-        )
-    replay.empty()
-    replay.extend(data)
-    # the buffer's own storage and sampler, without the ReplayBuffer.sample wrapper (locks,
-    # transforms, prefetch): the same indices from the same RNG, a third of the per-call cost
-    storage, sampler, size = replay.storage, replay.sampler, replay.batch_size
-    minibatches = max(1, len(data) // size)
+    data = data.select(*loss_keys, strict=False)
+    storage, rb_sampler, size = replay.storage, replay.sampler, replay.batch_size
+    if reuse is not None:
+        sampler = ReuseSampler(data, batch.numel() // cfg.algo.num_minibatches)
+    else:
+        replay.empty()
+        replay.extend(data)
+        # the buffer's own storage and sampler, without the ReplayBuffer.sample wrapper
+        # (locks, transforms, prefetch): the same indices from the same RNG, a third of the
+        # per-call cost
+    minibatches = cfg.algo.num_minibatches
     sums: dict[str, Tensor] = {}
     steps = 0
     params = list(loss_module.parameters())
+    max_norm = cfg.optim.max_grad_norm
     for _ in range(cfg.algo.num_epochs):
         for _ in range(minibatches):
-            index, _info = sampler.sample(storage, size)
-            out = (loss_module if loss_fn is None else loss_fn)(storage.get(index))
+            if sampler is not None:
+                minibatch = sampler.sample()
+            else:
+                index, _info = rb_sampler.sample(storage, size)
+                minibatch = storage.get(index)
+            out = (loss_module if loss_fn is None else loss_fn)(minibatch)
             loss = sum(v for k, v in out.items() if k.startswith("loss_"))
             optim.zero_grad(set_to_none=True)
             loss.backward()
-            grad_norm = torch.nn.utils.clip_grad_norm_(params, cfg.optim.max_grad_norm)
+            grad_norm = torch.nn.utils.clip_grad_norm_(  # the norm before clipping
+                params, max_norm if max_norm is not None else math.inf
+            )
             optim.step()
             steps += 1
             # summed on the device: one host sync per iteration, not one per scalar and step
@@ -317,6 +341,10 @@ def _update(
                 if v.numel() == 1:
                     _accumulate(sums, k, v)
     stats = _to_floats(sums, steps) | extra
+    stats["grad_steps"] = float(steps)
+    stats["minibatch_size"] = float(
+        sampler.minibatch_size if sampler is not None else replay.batch_size
+    )
     if cfg.algo.loss == "dwc" and math.isfinite(stats.get("J_IS", math.nan)):  # NaN: guard stops
         stats["alpha_is"] = float(loss_module.update_alpha_is(stats["J_IS"]))  # Eq. 12
     return stats
@@ -408,6 +436,8 @@ def _payload(
         "env_rng": base._generator.get_state(),
         "torch_rng": torch.get_rng_state(),
         "episodes": (episodes.returns, episodes.lengths, episodes.crashed),
+        # plain-tensor copy of the observation normalisation (docs/training.md)
+        "obs_norm": observation_norm_state(env.transform),
         "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None,
     }
 

@@ -415,3 +415,32 @@ def test_specs_and_randomized_reset_on_cuda(cuda_device):
     ro = tenv.rollout(50, break_when_any_done=False)
     assert ro.device.type == "cuda" and env.coefficients.roll_gain.device.type == "cuda"
     assert torch.isfinite(ro["next", keys.ATTITUDE]).all()
+
+
+def test_staggered_starts_spread_episode_ends_over_steps():
+    # 512 envs, 1 s episodes (50 steps), hover throttle so that nobody crashes: without
+    # staggering every env truncates on the same step; with it, no step sees more than a
+    # small fraction of the episode ends, in the first episodes and in the later ones.
+    from quadrl.envs import QuadrotorAttitudeEnv as Env
+
+    def truncations(stagger: bool) -> torch.Tensor:
+        env = Env(
+            512,
+            episode_length_s=1.0,
+            init_attitude_range_deg=0.0,
+            stagger_start=stagger,
+            seed=3,
+        )
+        td = env.reset()
+        out = []
+        for _ in range(150):
+            td["action"] = torch.full((512, 4), 0.5)
+            stepped, td = env.step_and_maybe_reset(td)
+            out.append(int(stepped["next", "truncated"].sum()))
+        return torch.tensor(out)
+
+    plain, spread = truncations(False), truncations(True)
+    assert int(plain.max()) == 512  # all together
+    assert int(spread.sum()) >= 2 * 512  # every env still ends an episode every 50 steps
+    assert int(spread.max()) <= 0.06 * 512, spread.max()  # uniform: about 512 / 50 per step
+    assert int((spread > 0).sum()) >= 100

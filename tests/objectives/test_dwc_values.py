@@ -170,3 +170,20 @@ def test_alpha_is_survives_state_dict_round_trip(loc_actor):
 def test_bad_arguments_raise(loc_actor, kwargs, error, match):
     with pytest.raises(error, match=match):
         _loss(loc_actor(2), **kwargs)
+
+
+def test_is_weighted_advantage_normalisation_on_a_hand_made_batch():
+    from quadrl.objectives.dwc import is_weighted_normalize
+
+    # A = (1, 2, 3, 6), c = min(1, rho) = (1, 0.5, 1, 0.25)
+    # c A = (1, 1, 3, 1.5): mean 1.625; mean c = 0.6875; centre = 1.625 / 0.6875 = 2.363636
+    # std(c A) (population) = sqrt(mean((1, 1, 3, 1.5)^2) - 1.625^2) = sqrt(3.3125 - 2.640625)
+    #                       = 0.819680
+    adv = torch.tensor([[1.0], [2.0], [3.0], [6.0]])
+    trace = torch.tensor([[1.0], [0.5], [1.0], [0.25]])
+    out = is_weighted_normalize(adv, trace)
+    centre, std = 1.625 / 0.6875, math.sqrt(3.3125 - 1.625**2)
+    torch.testing.assert_close(out, (adv - centre) / (std + 1e-8))
+    # every c = 1: plain standardisation (population std)
+    ones = is_weighted_normalize(adv, torch.ones_like(adv))
+    torch.testing.assert_close(ones, (adv - adv.mean()) / (adv.std(correction=0) + 1e-8))

@@ -194,3 +194,53 @@ def test_buffer_validates_arguments_and_inputs(loc_actor, linear_critic):
         buffer.gather(loc_actor(2), linear_critic)
     with pytest.raises(KeyError, match=keys.LOG_PROB_DIMS):
         buffer.add(_collected(loc_actor(2), 1.0, seed=0).exclude(keys.LOG_PROB_DIMS))
+
+
+def _gathered(kept_old: int, n: int = 40) -> TensorDict:
+    """A flattened reuse batch: ``kept_old`` old batches of ``n`` samples, then the
+    on-policy one (the layout :meth:`BatchReuseBuffer.gather` returns)."""
+    on = torch.zeros((kept_old + 1) * n, dtype=torch.bool)
+    on[-n:] = True
+    return TensorDict({"on_policy": on, "idx": torch.arange(on.numel())}, [on.numel()])
+
+
+@pytest.mark.parametrize("kept_old", [0, 1, 5])
+def test_reuse_minibatch_has_a_fixed_on_policy_share_and_equal_old_shares(kept_old):
+    from quadrl.objectives import ReuseSampler
+
+    n, m = 40, 8
+    sampler = ReuseSampler(_gathered(kept_old, n), m, generator=torch.Generator().manual_seed(0))
+    assert sampler.minibatch_size == m * (1 + kept_old)
+    counts = torch.zeros(kept_old + 1)
+    for _ in range(300):
+        mb = sampler.sample()
+        assert mb.shape == (m * (1 + kept_old),)
+        assert int(mb["on_policy"].sum()) == m  # exactly m on-policy samples, always
+        counts += torch.bincount(mb["idx"] // n, minlength=kept_old + 1).float()
+    # in expectation the same share from every kept old batch (DISC draws from the pool)
+    if kept_old > 1:
+        old = counts[:-1] / counts[:-1].sum()
+        assert torch.allclose(old, torch.full_like(old, 1 / kept_old), atol=0.03)
+
+
+def test_reuse_sampler_rejects_a_batch_without_on_policy_samples():
+    from quadrl.objectives import ReuseSampler
+
+    td = _gathered(2)
+    td["on_policy"] = torch.zeros_like(td["on_policy"])
+    with pytest.raises(ValueError, match="no on-policy"):
+        ReuseSampler(td, 8)
+
+
+def test_gather_writes_the_truncated_is_trace(loc_actor, linear_critic):
+    from quadrl.objectives.loss import IS_TRACE
+
+    actor = loc_actor(2)
+    buffer = BatchReuseBuffer(capacity=4, max_ratio_deviation=0.1)
+    for i, rho in enumerate([0.95, 1.05, 1.0]):  # per-dimension ratios; 2 dimensions
+        buffer.add(_collected(actor, rho, seed=i))
+    out = buffer.gather(actor, linear_critic)
+    trace = out[IS_TRACE].squeeze(-1)
+    # c = min(1, rho_1 rho_2): 0.95^2 for the first batch, 1 for the others
+    torch.testing.assert_close(trace[:8], torch.full((8,), 0.95**2))
+    torch.testing.assert_close(trace[8:], torch.ones(16))

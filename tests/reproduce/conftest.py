@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
-from quadrl.config import AlgoConfig, SasConfig, TrainConfig
+from quadrl.config import AlgoConfig, DwcConfig, SasConfig, TrainConfig
 from quadrl.controllers.laws import get_preset
 from quadrl.evaluation.io import Trajectories, write_json, write_metrics_csv
 from quadrl.evaluation.results import EvalResult, compute_metrics
@@ -30,6 +30,8 @@ FPB, ITERS, SEEDS = 32_768, 100, 3
 CURVES = {
     "ppo": (25.0, -35.0, 40.0),
     "ppo_dwc": (8.0, -35.0, 30.0),
+    "ppo_dwc_nojis": (10.0, -35.0, 30.0),
+    "ppo_dwc_reuse": (6.0, -35.0, 30.0),
     "ppo_pd-param_i": (1.0, -30.0, 20.0),
     "ppo_pd-param_ii": (1.0, -15.0, 10.0),  # better than III: claim 5 must not hold
     "ppo_pd-param_iii": (1.0, -20.0, 5.0),
@@ -39,6 +41,8 @@ CURVES = {
 RESPONSES = {
     "ppo": (0.5, 1.0, 0.0),
     "ppo_dwc": (0.3, 0.2, 0.0),
+    "ppo_dwc_nojis": (0.3, 0.3, 0.0),
+    "ppo_dwc_reuse": (0.3, 0.2, 0.0),
     "ppo_pd-param_i": (0.2, 0.3, 0.0),
     "ppo_pd-param_ii": (0.2, 0.2, 0.0),
     "ppo_pd-param_iii": (0.2, 0.1, 0.0),
@@ -60,6 +64,10 @@ EXPECTED = {
 }
 
 
+PPO_BINDING = 0.1
+"""PPO's binding clip fraction in the synthetic logs: above the verdict rule's cut."""
+
+
 def _config(variant: str, seed: int) -> TrainConfig:
     base, _, sas = variant.partition("-")
     loss = "dwc" if base.startswith("ppo_dwc") else "clip"
@@ -67,7 +75,10 @@ def _config(variant: str, seed: int) -> TrainConfig:
     if sas:
         g = get_preset(sas)
         sas_cfg = SasConfig(name=sas, k_p=list(g.k_p), k_d=list(g.k_d))
-    return TrainConfig(seed=seed, algo=AlgoConfig(name=base, loss=loss), sas=sas_cfg)
+    dwc = DwcConfig(is_loss="nojis" not in base, reuse="reuse" in base)
+    cfg = TrainConfig(seed=seed, algo=AlgoConfig(name=base, loss=loss, dwc=dwc), sas=sas_cfg)
+    assert cfg.variant == variant
+    return cfg
 
 
 def _write_csv(path: Path, steps: np.ndarray, values: np.ndarray) -> None:
@@ -75,7 +86,9 @@ def _write_csv(path: Path, steps: np.ndarray, values: np.ndarray) -> None:
     path.write_text("".join(f"{int(s)},{float(v)!r}\n" for s, v in zip(steps, values, strict=True)))
 
 
-def write_run(runs_dir: Path, variant: str, seed: int, failed: bool = False) -> Path:
+def write_run(
+    runs_dir: Path, variant: str, seed: int, failed: bool = False, binding: float = PPO_BINDING
+) -> Path:
     """A finished run dir (config.yaml, train_summary.json, an empty checkpoint.pt and the
     scalars the study reads), or with ``failed`` one that holds ``FAILED``."""
     run = runs_dir / "sweep_x" / f"{variant}_seed{seed}"
@@ -95,6 +108,11 @@ def write_run(runs_dir: Path, variant: str, seed: int, failed: bool = False) -> 
     fps = 40_000.0 + rng.normal(0, 200.0, ITERS)
     scalars = run / "logs" / "train" / "scalars"
     _write_csv(scalars / "return_mean.csv", steps, returns)
+    # the deterministic evaluation every 2 iterations: the same curve, less noise
+    _write_csv(scalars / "eval_return.csv", steps[::2], returns[::2])
+    zero = binding if variant == "ppo" else 0.02
+    _write_csv(scalars / "zero_grad_fraction_joint.csv", steps, np.full(ITERS, zero))
+    _write_csv(scalars / "kl_approx.csv", steps, np.full(ITERS, 0.01))
     _write_csv(scalars / "loss_critic.csv", steps, loss)
     _write_csv(scalars / "fps.csv", steps, fps)
     frames = int(steps[-1])
@@ -123,7 +141,9 @@ def synthetic_result(label: str, scenario, seed: int) -> EvalResult:
     amp = np.full((runs.num_runs, 1, 1), osc)
     if label == "pid":
         amp = np.where(runs.arm_length[:, None, None] >= 0.9, 3.0, 0.0)
-    elif label in ("ppo", "ppo_dwc") and scenario.name == "robustness_size":
+    elif label in ("ppo", "ppo_dwc", "ppo_dwc_nojis", "ppo_dwc_reuse") and (
+        scenario.name == "robustness_size"
+    ):
         amp = np.where(runs.arm_length[:, None, None] >= 0.9, 0.5 + 0.1 * seed, 0.0)
     att = att + amp * np.sin(2 * np.pi * 2.0 * t)[None, :, None]
     n, steps = runs.num_runs, runs.num_steps
@@ -153,17 +173,20 @@ def _save(result: EvalResult, out: Path, name: str) -> None:
         result.save(out)
 
 
-def build_study(root: Path, failed_seed: bool = False) -> StudySpec:
-    """The synthetic study under ``root``; with ``failed_seed`` one more PPO run that failed."""
+def build_study(
+    root: Path, failed_seed: bool = False, binding: float = PPO_BINDING, regime: str = "default"
+) -> StudySpec:
+    """The synthetic sub-study of ``regime`` under ``root``; with ``failed_seed`` one more
+    PPO run that failed; ``binding``: PPO's logged binding clip fraction."""
     spec = replace(
-        make_spec("synthetic", root, quick=True),
+        make_spec("synthetic", root, quick=True, regimes=(regime,)).for_regime(regime),
         seeds=SEEDS,
         frames=FPB * ITERS,
         frames_per_batch=FPB,
     )
     for v in VARIANTS:
         for seed in range(SEEDS):
-            write_run(spec.runs_dir, v.key, seed)
+            write_run(spec.runs_dir, v.key, seed, binding=binding)
             for name, sc in spec.scenarios.items():
                 out = policy_dir(spec.eval_dir, v.key, seed) / name
                 _save(synthetic_result(v.key, sc, seed), out, name)

@@ -154,8 +154,8 @@ def test_report_names_no_machine_path_and_carries_the_quick_caveat(study, synthe
     }
     text = write_report(data, claims, [], meta).read_text()
     assert str(out.parent) not in text and str(ROOT) not in text and sys.executable not in text
-    assert "python scripts/train.py hydra.sweep.dir=<out>/synthetic/a" in text
-    assert "--out <out>" in text and "no file <out>/synthetic/eval/x.json" in text
+    assert "python scripts/train.py hydra.sweep.dir=<out>/default/a" in text
+    assert "--out <out>" in text and "no file <out>/default/eval/x.json" in text
     # the smoke-test caveat sits next to the verdicts, in the report and on the console
     claims_part = text.split("## Claims", 1)[1].lstrip()
     assert claims_part.startswith(f"> {QUICK_CAVEAT}")

@@ -63,7 +63,11 @@ def quick_study() -> Iterator[tuple[Path, subprocess.CompletedProcess]]:
 
 
 def test_quick_study_end_to_end(quick_study):
-    study, res = quick_study
+    top, res = quick_study
+    summary = (top / "REPORT.md").read_text()
+    assert "## Verdicts per regime" in summary and "## Clip activity per cell" in summary
+    assert "[`default`](default/REPORT.md)" in summary
+    study = top / "default"  # the one regime of --quick
     text = (study / "REPORT.md").read_text()
     assert str(ROOT) not in text and "/tmp/" not in text  # repo-relative paths only
     # every figure the report links exists and is a real image
@@ -93,19 +97,22 @@ def test_quick_study_end_to_end(quick_study):
     # the claims table: 8 claims, each with a verdict, also printed at the end
     claims = json.loads((study / "claims.json").read_text())["claims"]
     assert [c["id"] for c in claims] == [str(i) for i in range(1, 9)]
-    verdicts = {"holds", "does not hold", "inconclusive"}
+    verdicts = {"holds", "does not hold", "inconclusive", "not tested", "not measured"}
     assert all(c["verdict"] in verdicts for c in claims)
     assert all(f"**{c['verdict']}**" in text for c in claims)
     assert "first primary finding" in res.stdout and "report:" in res.stdout
-    # 12 runs (6 variants x 2 seeds), all evaluated with the 4 baselines on 6 scenarios
-    meta = json.loads((study / "study.json").read_text())
+    # 14 runs (7 variants x 2 seeds), all evaluated with the 4 baselines on 6 scenarios
+    meta = json.loads((top / "study.json").read_text())
     assert meta["spec"]["seeds"] == 2 and meta["spec"]["quick"] is True
-    assert [s["returncode"] for s in meta["sweeps"]] == [0, 0]
-    assert len(meta["eval_tasks"]) == 16 and not any(t["error"] for t in meta["eval_tasks"])
-    assert {"train", "evaluate", "figures"} <= set(meta["phases"])
-    assert len(list((study / "runs").glob("*/*/checkpoint.pt"))) == 12
-    assert len(list((study / "eval").glob("*/*/tracking/summary.json"))) >= 12
-    assert "12 finished runs, 0 failed" in text and "## Wall time per phase" in text
+    assert [s["returncode"] for s in meta["sweeps"]] == [0] * 14
+    assert len(meta["eval_tasks"]) == 18 and not any(t["error"] for t in meta["eval_tasks"])
+    assert {"train", "evaluate (default)", "figures (default)"} <= set(meta["phases"])
+    assert len(list((study / "runs").glob("*/*/checkpoint.pt"))) == 14
+    assert len(list((study / "eval").glob("*/*/tracking/summary.json"))) >= 14
+    assert "14 finished runs, 0 failed" in text and "## Wall time per phase" in text
+    # the clip activity of every cell, and the convergence evaluation behind the verdicts
+    assert "## Clip activity" in text and "PPO-DWC + reuse" in text
+    assert all((r / "logs/train/scalars/eval_return.csv").is_file() for r in study.glob("runs/*/*"))
 
     # the smoke-test caveat is printed next to the verdicts
     lines = res.stdout.splitlines()
@@ -133,13 +140,13 @@ def test_quick_twice_in_a_row_leaves_the_checkout_clean():
 def test_skip_train_rereports_the_same_runs(quick_study):
     study, _ = quick_study
     meta = json.loads((study / "study.json").read_text())
-    claims = json.loads((study / "claims.json").read_text())["claims"]
+    claims = json.loads((study / "default" / "claims.json").read_text())["claims"]
     redo = _run("--quick", "--out", str(study.parent), "--name", study.name, "--skip-train")
     assert redo.returncode == 0, redo.stderr[-3000:]
     meta2 = json.loads((study / "study.json").read_text())
     assert meta2["phases"]["train"] == meta["phases"]["train"]
     assert "skipped" in (study / "REPORT.md").read_text()
-    claims2 = json.loads((study / "claims.json").read_text())["claims"]
+    claims2 = json.loads((study / "default" / "claims.json").read_text())["claims"]
     assert [c["verdict"] for c in claims2] == [c["verdict"] for c in claims]
 
 
@@ -151,6 +158,9 @@ def test_bad_arguments_exit_2_without_traceback(tmp_path):
         (["--quick", "--out", str(tmp_path / "a,b")], "Hydra"),
         (["--quick", "--out", str(tmp_path), "--skip-train"], "--name"),
         (["--quick", "--out", str(tmp_path), "--name", "x", "--skip-train"], "no finished runs"),
+        (["--quick", "--regimes", "nope"], "--regimes"),
+        (["--quick", "--max-train-s", "0"], "--max-train-s"),
+        (["--quick", "--variants", "nope"], "variants"),
     ]:
         res = _run(*args, timeout=60)
         assert res.returncode == 2, args

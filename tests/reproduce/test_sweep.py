@@ -2,58 +2,62 @@
 
 from __future__ import annotations
 
-import itertools
 from pathlib import Path
 
 import pytest
 from hydra import compose, initialize_config_dir
 
 from quadrl.config import register_configs, to_train_config
-from quadrl.reproduce.spec import SWEEPS, VARIANTS, make_spec
-from quadrl.reproduce.sweep import discover_runs, hydra_path, split_jobs, sweep_commands
+from quadrl.reproduce.spec import REGIMES, VARIANTS, make_spec
+from quadrl.reproduce.sweep import discover_runs, finished, hydra_path, train_jobs
 
 CONF_DIR = str(Path(__file__).resolve().parents[2] / "conf")
 
 
-def _expand(overrides: tuple[str, ...]) -> list[list[str]]:
-    """The jobs of a Hydra basic sweep: the Cartesian product of comma lists."""
-    choices = [[f"{o.split('=')[0]}={v}" for v in o.split("=")[1].split(",")] for o in overrides]
-    return [list(c) for c in itertools.product(*choices)]
-
-
-def test_the_two_sweeps_train_exactly_the_six_variants():
+def test_each_variants_overrides_train_it_in_every_regime():
     register_configs()
-    trained = []
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
-        for _, overrides in SWEEPS:
-            for job in _expand(overrides):
-                trained.append(to_train_config(compose("config", overrides=job)).variant)
-    assert sorted(trained) == sorted(v.key for v in VARIANTS)
-    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
-        for v in VARIANTS:  # and each variant's own overrides select it
-            assert to_train_config(compose("config", overrides=list(v.overrides))).variant == v.key
+        for regime in REGIMES:
+            for v in VARIANTS:
+                cfg = to_train_config(
+                    compose("config", overrides=[*v.overrides, f"regime={regime}"])
+                )
+                assert (cfg.variant, cfg.regime.name) == (v.key, regime)
 
 
-def test_sweep_commands(tmp_path):
-    spec = make_spec("s", tmp_path, seeds=3, frames=65536, jobs=2)
-    cmds = sweep_commands(spec, python="py")
-    assert len(cmds) == 2
-    for cmd, (tag, overrides) in zip(cmds, SWEEPS, strict=True):
-        assert cmd[:4] == ["py", cmd[1], "-m", "hydra/launcher=local"]
-        assert cmd[1].endswith("scripts/train.py")
-        assert "hydra.launcher.n_jobs=1" in cmd and "seed=0,1,2" in cmd
-        assert f"hydra.sweep.dir={(tmp_path / 's' / 'runs' / tag).resolve()}" in cmd
-        assert "collector.total_frames=65536" in cmd and "logger=csv" in cmd
-        assert all(o in cmd for o in overrides)
-    quick = sweep_commands(make_spec(out=tmp_path, quick=True), python="py")[0]
+def test_train_jobs_are_seed_major_one_run_each(tmp_path):
+    spec = make_spec("s", tmp_path, seeds=2, jobs=2, regimes=("paper", "default"))
+    jobs = train_jobs(spec, python="py")
+    cells = [(r, v.key) for r in ("paper", "default") for v in VARIANTS]
+    assert [(j.regime, j.variant, j.seed) for j in jobs] == [
+        (r, v, s) for s in range(2) for r, v in cells
+    ]
+    first = jobs[0].command
+    assert first[:4] == ["py", first[1], "-m", "hydra/launcher=local"]
+    assert first[1].endswith("scripts/train.py") and "hydra.launcher.n_jobs=1" in first
+    assert f"hydra.sweep.dir={(tmp_path / 's' / 'paper' / 'runs' / 'ppo').resolve()}" in first
+    assert "seed=0" in first and "regime=paper" in first and "env.stagger_start=true" in first
+    # each regime's own iteration size and budget, the convergence evaluation on
+    assert "collector.total_frames=81920" in first and "eval.convergence_every=2" in first
+    default = next(j for j in jobs if j.regime == "default").command
+    assert "collector.total_frames=3276800" in default and "regime=default" in default
+    # --frames: the same frames per run in every regime (whole iterations of each)
+    given = train_jobs(make_spec("s", tmp_path, seeds=1, frames=40_000), python="py")
+    assert {f"collector.total_frames={40_000}"} == {
+        o for j in given for o in j.command if o.startswith("collector.total_frames")
+    }
+    quick = train_jobs(make_spec(out=tmp_path, quick=True), python="py")[0].command
     assert "env.num_envs=128" in quick and "collector.frames_per_batch=4096" in quick
 
 
-def test_split_jobs():
-    assert split_jobs(1) == (1, 1)  # one sweep after the other
-    assert split_jobs(2) == (1, 1)  # side by side
-    assert split_jobs(3) == (2, 1)
-    assert split_jobs(4) == (2, 2)
+def test_finished_runs_are_skipped_on_resume(tmp_path):
+    spec = make_spec("s", tmp_path, seeds=1, regimes=("disc",))
+    job = train_jobs(spec)[0]
+    assert not finished(spec, job)
+    run = spec.for_regime("disc").runs_dir / job.variant / f"{job.variant}_sas-none_seed0"
+    run.mkdir(parents=True)
+    (run / "train_summary.json").write_text("{}")
+    assert finished(spec, job) and not finished(spec, train_jobs(spec)[1])
 
 
 def test_hydra_path_refuses_what_an_override_cannot_hold(tmp_path):
@@ -68,14 +72,20 @@ def test_spec_validation(tmp_path):
         make_spec(out=tmp_path, frames=100)
     with pytest.raises(ValueError, match="--jobs"):
         make_spec(out=tmp_path, jobs=0)
+    with pytest.raises(ValueError, match="--regimes"):
+        make_spec(out=tmp_path, regimes=("nope",))
     full = make_spec(out=tmp_path)
-    assert (full.seeds, full.run_frames, full.iterations) == (5, 3_276_800, 100)
-    assert make_spec(out=tmp_path, frames=40_000).run_frames == 65_536  # whole iterations
+    assert full.seeds == 10 and full.regimes == ("paper", "disc", "default")
+    default = full.for_regime("default")
+    assert (default.run_frames, default.iterations) == (3_276_800, 100)
+    assert full.for_regime("disc").frames_per_batch == 2048
+    # whole iterations of the regime's size
+    assert make_spec(out=tmp_path, frames=40_000).for_regime("default").run_frames == 65_536
 
 
 def test_discover_runs_sets_aside_failed_and_incomplete_runs(synthetic_study, tmp_path):
     records = discover_runs(synthetic_study.runs_dir)
-    assert len(records) == 6 * 3 + 1
+    assert len(records) == len(VARIANTS) * 3 + 1
     bad = [r for r in records if not r.ok]
     assert [(r.variant, r.seed) for r in bad] == [("ppo", 3)] and "boom" in bad[0].reason
     # a run whose job died without writing FAILED (no summary, no checkpoint)
