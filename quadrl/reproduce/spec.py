@@ -123,13 +123,13 @@ QUICK_REGIMES = ("default",)
 QUICK_VARIANTS = (
     "ppo",
     "ppo_dwc",
-    "ppo_dwc_reuse",
     "ppo_pd-param_i",
     "ppo_pd-param_ii",
     "ppo_pd-param_iii",
     "ppo_dwc_pd-param_iii",
 )
-"""``--quick`` trains the variants every figure and claim needs (no J_IS-less DWC)."""
+"""``--quick`` trains the six variants every figure and claim needs (reuse and J_IS-less DWC
+are left to tests/training/test_regimes.py: the smoke test stays inside the suite's time)."""
 
 LARGE_ARM_M = 0.9
 """Claim 3 compares on arm lengths >= this (m): where this repo's PID oscillates

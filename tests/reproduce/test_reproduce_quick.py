@@ -101,17 +101,17 @@ def test_quick_study_end_to_end(quick_study):
     assert all(c["verdict"] in verdicts for c in claims)
     assert all(f"**{c['verdict']}**" in text for c in claims)
     assert "first primary finding" in res.stdout and "report:" in res.stdout
-    # 14 runs (7 variants x 2 seeds), all evaluated with the 4 baselines on 6 scenarios
+    # 12 runs (6 variants x 2 seeds), all evaluated with the 4 baselines on 6 scenarios
     meta = json.loads((top / "study.json").read_text())
     assert meta["spec"]["seeds"] == 2 and meta["spec"]["quick"] is True
-    assert [s["returncode"] for s in meta["sweeps"]] == [0] * 14
-    assert len(meta["eval_tasks"]) == 18 and not any(t["error"] for t in meta["eval_tasks"])
+    assert [s["returncode"] for s in meta["sweeps"]] == [0] * 12
+    assert len(meta["eval_tasks"]) == 16 and not any(t["error"] for t in meta["eval_tasks"])
     assert {"train", "evaluate (default)", "figures (default)"} <= set(meta["phases"])
-    assert len(list((study / "runs").glob("*/*/checkpoint.pt"))) == 14
-    assert len(list((study / "eval").glob("*/*/tracking/summary.json"))) >= 14
-    assert "14 finished runs, 0 failed" in text and "## Wall time per phase" in text
+    assert len(list((study / "runs").glob("*/*/checkpoint.pt"))) == 12
+    assert len(list((study / "eval").glob("*/*/tracking/summary.json"))) >= 12
+    assert "12 finished runs, 0 failed" in text and "## Wall time per phase" in text
     # the clip activity of every cell, and the convergence evaluation behind the verdicts
-    assert "## Clip activity" in text and "PPO-DWC + reuse" in text
+    assert "## Clip activity" in text and "binding fraction, first half" in text
     assert all((r / "logs/train/scalars/eval_return.csv").is_file() for r in study.glob("runs/*/*"))
 
     # the smoke-test caveat is printed next to the verdicts
