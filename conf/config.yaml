@@ -6,9 +6,9 @@ defaults:
   - sas: none
   - algo: ppo_dwc_pd      # ppo_pd / ppo_dwc_pd switch sas to param_iii; an explicit sas= wins
   - logger: wandb
-  - override hydra/job_logging: console
   - _self_
   - regime: default       # default | paper | disc: sets batch, epochs, lr, clipping... (after _self_)
+  - override hydra/job_logging: console
 
 seed: 0
 device: cpu
