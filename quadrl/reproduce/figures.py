@@ -67,7 +67,7 @@ def _responses(data: StudyData, labels: tuple[str, ...], scenario: str, seeds: s
 def figure_plan(data: StudyData) -> list[tuple[Figure, Callable[[Path], Path]]]:
     """Every figure: its file, caption and how to draw it."""
     n = data.spec.seeds
-    all_variants = tuple(v.key for v in VARIANTS)
+    all_variants = tuple(v.key for v in VARIANTS if v.key in data.runs)  # the trained ones
     plan: list[tuple[Figure, Callable[[Path], Path]]] = [
         (
             Figure(

@@ -41,11 +41,12 @@ def test_train_jobs_are_seed_major_one_run_each(tmp_path):
     assert "collector.total_frames=81920" in first and "eval.convergence_every=2" in first
     default = next(j for j in jobs if j.regime == "default").command
     assert "collector.total_frames=3276800" in default and "regime=default" in default
-    # --frames: the same frames per run in every regime (whole iterations of each)
+    # --frames: the same budget in every regime, in whole iterations of each regime's size
     given = train_jobs(make_spec("s", tmp_path, seeds=1, frames=40_000), python="py")
-    assert {f"collector.total_frames={40_000}"} == {
-        o for j in given for o in j.command if o.startswith("collector.total_frames")
-    }
+    assert {
+        "collector.total_frames=40960",  # 20 x 2048 (paper, disc)
+        "collector.total_frames=65536",  # 2 x 32768 (default)
+    } == {o for j in given for o in j.command if o.startswith("collector.total_frames")}
     quick = train_jobs(make_spec(out=tmp_path, quick=True), python="py")[0].command
     assert "env.num_envs=128" in quick and "collector.frames_per_batch=4096" in quick
 
