@@ -221,3 +221,17 @@ def test_one_run_per_bar_has_no_error_bar(tmp_path):
     assert [t.get_text() for t in ax.get_xticklabels()] == ["roll", "pitch", "yaw"]
     assert not any(getattr(c, "errorbar", None) for c in ax.containers)
     assert ax.get_legend().get_title().get_text() == "one run per bar (no error bar)"
+
+
+def test_bars_are_means_not_medians_over_three_seeds(tmp_path):
+    # three seeds whose steady-state errors are skewed (1, 2, 6 deg): mean 3 differs from
+    # median 2, so a bar drawn from the median (or any other statistic) fails here
+    offsets = np.array([1.0, 2.0, 6.0])
+    att = np.stack([_decay([-30, -20, -10], 0.2) for _ in offsets])
+    att[:, -40:, :] += offsets[:, None, None]
+    path = _save(tmp_path, "ppo", _traj("ppo", att, [0.31] * 3), seeds=[0, 1, 2])
+    mae = run_metric(read_summary(path / "summary.json"), "steady_state_mae_deg")
+    assert not np.allclose(mae.mean(axis=0), np.median(mae, axis=0))
+    fig = bars.mae_figure([path])
+    (ax,) = [a for a in fig.axes if a.patches]
+    np.testing.assert_allclose([p.get_height() for p in ax.patches], mae.mean(axis=0), rtol=1e-12)
