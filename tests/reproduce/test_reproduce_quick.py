@@ -112,7 +112,10 @@ def test_quick_study_end_to_end(quick_study):
     assert "12 finished runs, 0 failed" in text and "## Wall time per phase" in text
     # the clip activity of every cell, and the convergence evaluation behind the verdicts
     assert "## Clip activity" in text and "binding fraction, first half" in text
-    assert all((r / "logs/train/scalars/eval_return.csv").is_file() for r in study.glob("runs/*/*"))
+    # the run dirs are the ones holding a checkpoint (the sweep summary files sit beside them)
+    run_dirs = [c.parent for c in study.glob("runs/*/*/checkpoint.pt")]
+    assert len(run_dirs) == 12
+    assert all((r / "logs/train/scalars/eval_return.csv").is_file() for r in run_dirs)
 
     # the smoke-test caveat is printed next to the verdicts
     lines = res.stdout.splitlines()
@@ -121,7 +124,7 @@ def test_quick_study_end_to_end(quick_study):
     assert "say nothing about the paper" in lines[head + 9]
 
     # a second run into the same named study would mix runs into it: refused
-    again = _run("--quick", "--out", str(study.parent), "--name", study.name, timeout=60)
+    again = _run("--quick", "--out", str(top.parent), "--name", top.name, timeout=60)
     assert again.returncode == 2 and "--skip-train" in again.stderr
 
 
