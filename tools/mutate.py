@@ -97,7 +97,8 @@ L = "quadrl/training/loop.py"
 CTL = "quadrl/evaluation/controllers.py"
 API = "quadrl/evaluation/api.py"
 RO = "quadrl/evaluation/rollout.py"
-MET = "quadrl/evaluation/metrics.py"
+MET = "quadrl/results/metrics.py"
+STATS = "quadrl/results/stats.py"
 ST = "quadrl/reproduce/stats.py"
 CL = "quadrl/reproduce/claims.py"
 BARS = "quadrl/plotting/bars.py"
@@ -580,7 +581,7 @@ MUTANTS: tuple[Mutant, ...] = (
     ),
     Mutant(
         "met-std-ddof",
-        MET,
+        STATS,
         "np.sqrt((dev**2).sum(axis=0) / (n - 1))",
         "np.sqrt((dev**2).sum(axis=0) / n)",
         METRICS,
@@ -645,10 +646,10 @@ MUTANTS: tuple[Mutant, ...] = (
     ),
     Mutant(
         "rule-t-df",
-        ST,
-        "student_t_quantile(0.5 + level / 2, n - 1)",
-        "student_t_quantile(0.5 + level / 2, n)",
-        REPRO,
+        STATS,
+        "student_t_quantile(0.5 + level / 2, k - 1)",
+        "student_t_quantile(0.5 + level / 2, k)",
+        REPRO + METRICS,
         "t interval with n degrees of freedom",
     ),
     # ---------------------------------------------------------------- figures from their data

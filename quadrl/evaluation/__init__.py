@@ -1,15 +1,16 @@
 """Evaluation of controllers on the scenarios of Sec. IV: batched rollouts, metrics, files.
 
-- :mod:`~quadrl.evaluation.metrics`: step-response metrics and statistics (numpy).
+- :mod:`~quadrl.results.metrics`: step-response metrics and statistics (numpy).
 - :mod:`~quadrl.evaluation.scenarios`: scenario configs and their expansion into runs.
 - :mod:`~quadrl.evaluation.controllers`: PD, PID and trained-policy controllers.
 - :mod:`~quadrl.evaluation.rollout`: :func:`evaluate`, one batched rollout per scenario.
-- :mod:`~quadrl.evaluation.results`, :mod:`~quadrl.evaluation.io`: metrics of a batch and
-  the file formats (``summary.json``, ``metrics.csv``, ``trajectories.npz``).
+- :mod:`~quadrl.evaluation.results`: the metrics of a batch (from
+  :mod:`quadrl.results.metrics`) and its saved outputs in the formats of
+  :mod:`quadrl.results.io` (``summary.json``, ``metrics.csv``, ``trajectories.npz``).
 - :mod:`~quadrl.evaluation.api`: :func:`end_of_training`, :func:`run_eval`.
 
-Names are imported lazily, so that reading result files (``io``, ``results``) does not
-import torch. (The function ``rollout`` lives in :mod:`quadrl.evaluation.rollout`; it is not
+Names are imported lazily, so that reading result files (``results``) does not import
+torch. (The function ``rollout`` lives in :mod:`quadrl.evaluation.rollout`; it is not
 re-exported, since the submodule of the same name would shadow it.)
 """
 
@@ -21,11 +22,11 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from quadrl.evaluation.api import end_of_training, run_eval, write_outputs
     from quadrl.evaluation.controllers import PDBaseline, PIDBaseline, PolicyController
-    from quadrl.evaluation.io import Trajectories, read_summary
     from quadrl.evaluation.report import format_table
     from quadrl.evaluation.results import EvalResult, MetricOptions, compute_metrics
     from quadrl.evaluation.rollout import evaluate
     from quadrl.evaluation.scenarios import SCENARIOS, ScenarioConfig, get_scenario
+    from quadrl.results.io import Trajectories, read_summary
 
 _EXPORTS = {
     "end_of_training": "api",
@@ -34,8 +35,8 @@ _EXPORTS = {
     "PDBaseline": "controllers",
     "PIDBaseline": "controllers",
     "PolicyController": "controllers",
-    "Trajectories": "io",
-    "read_summary": "io",
+    "Trajectories": "quadrl.results.io",
+    "read_summary": "quadrl.results.io",
     "format_table": "report",
     "EvalResult": "results",
     "MetricOptions": "results",
@@ -68,6 +69,7 @@ __all__ = [
 
 def __getattr__(name: str) -> Any:
     if name in _EXPORTS:
-        module = importlib.import_module(f"quadrl.evaluation.{_EXPORTS[name]}")
+        where = _EXPORTS[name]
+        module = importlib.import_module(where if "." in where else f"quadrl.evaluation.{where}")
         return getattr(module, name)
     raise AttributeError(f"module 'quadrl.evaluation' has no attribute {name!r}")

@@ -15,11 +15,11 @@ from quadrl.evaluation.controllers import (
     PIDBaseline,
     PolicyController,
 )
-from quadrl.evaluation.io import write_json
 from quadrl.evaluation.report import format_table
 from quadrl.evaluation.results import EvalResult, MetricOptions
 from quadrl.evaluation.rollout import evaluate
 from quadrl.evaluation.scenarios import get_scenario
+from quadrl.results.io import write_json
 
 if TYPE_CHECKING:
     from quadrl.training.checkpoint import LoadedPolicy

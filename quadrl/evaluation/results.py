@@ -1,6 +1,6 @@
 """Metrics of a batch of trajectories, per-run records, aggregates and the saved outputs.
 
-numpy only (no torch), like :mod:`quadrl.evaluation.io`.
+numpy only (no torch), like :mod:`quadrl.results.io`.
 """
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from quadrl.evaluation import metrics as m
-from quadrl.evaluation.io import (
+from quadrl.results import metrics as m
+from quadrl.results.io import (
     FORMAT,
     PER_AXIS_METRICS,
     PER_RUN_METRICS,
@@ -21,6 +21,7 @@ from quadrl.evaluation.io import (
     write_json,
     write_metrics_csv,
 )
+from quadrl.results.stats import aggregate
 
 
 @dataclass(frozen=True)
@@ -69,7 +70,7 @@ def compute_metrics(
     :data:`PER_RUN_METRICS` and ``"left_envelope"``.
 
     Errors after the first sample outside the envelope are masked (see
-    :mod:`quadrl.evaluation.metrics` for what a masked sample does to each metric).
+    :mod:`quadrl.results.metrics` for what a masked sample does to each metric).
     """
     o = options or MetricOptions()
     dt = traj.dt
@@ -143,10 +144,10 @@ class EvalResult:
     def aggregates(self, level: float = 0.95) -> dict[str, dict[str, Any]]:
         """Mean, std and Student-t CI over the runs of every metric (finite values only)."""
         names = PER_AXIS_METRICS + PER_RUN_METRICS + ("left_envelope",)
-        return {k: m.aggregate(self.metrics[k], level) for k in names}
+        return {k: aggregate(self.metrics[k], level) for k in names}
 
     def summary(self) -> dict[str, Any]:
-        """The content of ``summary.json`` (see :mod:`quadrl.evaluation.io`)."""
+        """The content of ``summary.json`` (see :mod:`quadrl.results.io`)."""
         t = self.trajectories
         return {
             "format": FORMAT,

@@ -4,7 +4,7 @@ All R runs of a scenario are one env with ``num_envs = R`` and a per-env arm-len
 Runs are never reset: a run that leaves the +-45 deg envelope keeps being simulated to the
 end (the env's ``terminated`` flag is only recorded), and its ``alive`` mask is False from
 the first sample outside the envelope on; metrics then ignore or reject those samples
-(:mod:`quadrl.evaluation.metrics`). Initial rates are zero, the target is fixed, and neither
+(:mod:`quadrl.results.metrics`). Initial rates are zero, the target is fixed, and neither
 the arm length nor the target is randomised, whatever the env config says.
 
 The rollout runs in float64 by default (the env state and a trained policy's weights), so
@@ -30,9 +30,9 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from quadrl import keys
 from quadrl.config import EnvConfig
 from quadrl.evaluation.controllers import EvalController
-from quadrl.evaluation.io import Trajectories
 from quadrl.evaluation.results import EvalResult, MetricOptions, compute_metrics
 from quadrl.evaluation.scenarios import ScenarioConfig, ScenarioRuns, expand
+from quadrl.results.io import Trajectories
 
 
 def rollout(env: EnvBase, policy: TensorDictModuleBase, num_steps: int) -> dict[str, torch.Tensor]:

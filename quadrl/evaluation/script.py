@@ -95,7 +95,7 @@ def evaluate_into(cfg: DictConfig, out_dir: str | Path, overrides: list[str]) ->
 
 
 def _record_overrides(summary: Path, overrides: list[str], env_overrides: dict[str, Any]) -> None:
-    from quadrl.evaluation.io import write_json
+    from quadrl.results.io import write_json
 
     data = json.loads(summary.read_text())
     data["overrides"] = list(overrides)

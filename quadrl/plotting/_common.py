@@ -9,7 +9,7 @@ from typing import Any
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from quadrl.evaluation.io import read_summary
+from quadrl.results.io import read_summary
 
 AXIS_LABELS = ("roll $\\phi$", "pitch $\\theta$", "yaw $\\psi$")
 PALETTE = (

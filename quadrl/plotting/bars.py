@@ -12,8 +12,8 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.transforms import blended_transform_factory
 
-from quadrl.evaluation.io import AXES, run_metric
 from quadrl.plotting._common import colour_map, display_name, load_summaries, new_figure, save
+from quadrl.results.io import AXES, run_metric
 
 METRIC_LABELS = {
     "steady_state_mae_deg": "steady-state MAE [deg]",

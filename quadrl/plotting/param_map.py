@@ -10,8 +10,8 @@ import numpy as np
 from matplotlib.cm import ScalarMappable
 from matplotlib.colors import Normalize
 
-from quadrl.evaluation.io import run_metric
 from quadrl.plotting._common import display_name, load_summaries, new_figure, save
+from quadrl.results.io import run_metric
 
 AXIS_NAMES = {
     "arm_length": "arm length L [m]",

@@ -13,8 +13,8 @@ from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
-from quadrl.evaluation.io import Trajectories
 from quadrl.plotting._common import AXIS_LABELS, colour_map, new_figure, save
+from quadrl.results.io import Trajectories
 
 ZOOM_FRACTION = 0.3
 """An inset zooms on the transient when it is over before this share of the run."""

@@ -15,8 +15,8 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from numpy.typing import NDArray
 
-from quadrl.evaluation.io import run_metric
 from quadrl.plotting._common import display_name, load_summaries, new_figure, save
+from quadrl.results.io import run_metric
 
 CMAP = "viridis"
 NEVER_COLOUR = "0.8"

@@ -3,8 +3,10 @@ per-run scores of every controller in every scenario. numpy only (no torch).
 
 Scores of a run that left the flight envelope: its attitude error counts as the envelope
 limit (45 deg) on every axis from the first sample outside on, so that a crash scores
-worse than any run that stays in ("penalised" MAE and IAE); the evaluation's own metrics
-are undefined (NaN) there.
+worse than any run that stays in ("penalised" MAE and IAE,
+:func:`quadrl.results.metrics.penalise_after_exit`, scored by the same
+:func:`~quadrl.results.metrics.steady_state_mae` and :func:`~quadrl.results.metrics.iae`
+as the evaluation); the evaluation's own metrics are undefined (NaN) there.
 """
 
 from __future__ import annotations
@@ -17,12 +19,13 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from quadrl.evaluation.io import Trajectories, read_summary, run_metric
 from quadrl.plotting.training import read_scalars
 from quadrl.reproduce import stats
 from quadrl.reproduce.evaluate import baseline_dir, policy_dir
 from quadrl.reproduce.spec import BASELINES, StudySpec
 from quadrl.reproduce.sweep import RunRecord
+from quadrl.results import metrics
+from quadrl.results.io import Trajectories, read_summary, run_metric
 
 Curve = tuple[NDArray[np.float64], NDArray[np.float64]]
 
@@ -146,12 +149,9 @@ def penalised_scores(summary: dict, traj: Trajectories | None) -> Scores:
     left = run_metric(summary, "left_envelope").astype(bool)
     window = float(summary.get("metric_options", {}).get("steady_state_window_s", 2.0))
     if traj is not None:
-        err = np.abs(traj.error_deg)
-        err[~traj.alive] = traj.angle_limit_deg
-        t = traj.time
-        in_window = t >= t[-1] - window - 1e-9 * traj.dt
-        mae = err[:, in_window].mean(axis=(1, 2))
-        iae = traj.dt * (err.sum(axis=1) - 0.5 * (err[:, 0] + err[:, -1])).sum(axis=1)
+        err = metrics.penalise_after_exit(traj.error_deg, traj.alive, traj.angle_limit_deg)
+        mae = metrics.steady_state_mae(err, traj.dt, window).mean(axis=1)
+        iae = metrics.iae(err, traj.dt).sum(axis=1)
     else:
         mae = run_metric(summary, "steady_state_mae_deg").mean(axis=1)
         iae = run_metric(summary, "iae_deg_s").sum(axis=1)

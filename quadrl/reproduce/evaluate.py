@@ -79,8 +79,8 @@ def run_task(
     import torch
 
     from quadrl.evaluation.controllers import PolicyController
-    from quadrl.evaluation.io import write_json, write_metrics_csv
     from quadrl.evaluation.rollout import evaluate
+    from quadrl.results.io import write_json, write_metrics_csv
 
     torch.set_num_threads(1)
     t0 = time.perf_counter()
@@ -166,8 +166,8 @@ def evaluate_all(spec: StudySpec, runs: list[RunRecord]) -> list[dict[str, Any]]
 def combine_seeds(spec: StudySpec, runs: list[RunRecord]) -> None:
     """``<label>/seeds/<scenario>/summary.json``: the runs of every seed of a policy in one
     summary (each run record gains a ``"seed"``), its aggregate over all of them."""
-    from quadrl.evaluation import metrics as m
-    from quadrl.evaluation.io import PER_AXIS_METRICS, PER_RUN_METRICS, read_summary, write_json
+    from quadrl.results.io import PER_AXIS_METRICS, PER_RUN_METRICS, read_summary, write_json
+    from quadrl.results.stats import aggregate
 
     by_variant: dict[str, list[int]] = {}
     for r in runs:
@@ -189,8 +189,8 @@ def combine_seeds(spec: StudySpec, runs: list[RunRecord]) -> None:
             combined.update(runs=records, num_runs=len(records), seeds=[s for s, _ in parts])
             agg = {}
             for k in PER_AXIS_METRICS + PER_RUN_METRICS:
-                agg[k] = m.aggregate([rec["metrics"][k] for rec in records], spec.level)
-            agg["left_envelope"] = m.aggregate(
+                agg[k] = aggregate([rec["metrics"][k] for rec in records], spec.level)
+            agg["left_envelope"] = aggregate(
                 [float(rec["left_envelope"]) for rec in records], spec.level
             )
             combined["aggregate"] = agg

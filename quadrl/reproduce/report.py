@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import math
-import os
-import platform
 from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
@@ -12,7 +10,6 @@ from typing import Any
 
 import numpy as np
 
-from quadrl.evaluation.io import write_json
 from quadrl.evaluation.scenarios import ScenarioConfig
 from quadrl.reproduce import stats
 from quadrl.reproduce.claims import (
@@ -35,6 +32,8 @@ from quadrl.reproduce.spec import (
     StudySpec,
 )
 from quadrl.reproduce.sweep import portable
+from quadrl.results.io import write_json
+from quadrl.results.tables import key_value_table, md_table
 
 RULE_TEXT = (
     'For a claim "A is better than B" the per-seed differences d are oriented so that '
@@ -54,43 +53,13 @@ RULE_TEXT = (
 )
 
 
-def md_table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
-    def cell(x: Any) -> str:
-        return str(x).replace("|", "\\|").replace("\n", " ")
-
-    lines = ["| " + " | ".join(map(cell, headers)) + " |", "|" + "---|" * len(headers)]
-    lines += ["| " + " | ".join(map(cell, r)) + " |" for r in rows]
-    return "\n".join(lines)
-
-
-def machine_info() -> dict[str, str]:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    info = {
-        "cpu": cpu,
-        "cores": str(os.cpu_count()),
-        "os": platform.platform(),
-        "python": platform.python_version(),
-    }
-    try:
-        import torch
-        import torchrl
-
-        info.update(torch=torch.__version__, torchrl=torchrl.__version__)
-    except ImportError:
-        pass
-    try:
-        pages, size = os.sysconf("SC_PHYS_PAGES"), os.sysconf("SC_PAGE_SIZE")
-        info["memory"] = f"{pages * size / 2**30:.0f} GiB"
-    except (ValueError, OSError, AttributeError):
-        pass
-    return info
+def phase_table(meta: dict[str, Any]) -> str:
+    """Wall time per phase of the study (``meta["phases"]``)."""
+    phases = meta.get("phases", {})
+    return key_value_table(
+        {k: fmt(v, "s") if isinstance(v, float | int) else v for k, v in phases.items()},
+        ("phase", "wall time"),
+    )
 
 
 QUICK_CAVEAT = (
@@ -295,7 +264,7 @@ def write_report(
         lines += ["", f"> {QUICK_CAVEAT}"]
     lines += ["", "## Set-up", ""]
     machine = meta.get("machine", {})
-    lines += [md_table(["item", "value"], [[k, v] for k, v in machine.items()]), ""]
+    lines += [key_value_table(machine), ""]
     lines += ["Commands:", "", "```bash", meta.get("command", ""), "# training sweeps it ran:"]
     lines += list(meta.get("sweep_commands", [])) + ["```", ""]
     fpb = spec.frames_per_batch
@@ -332,13 +301,7 @@ def write_report(
         "",
         "### Wall time per phase",
         "",
-        md_table(
-            ["phase", "wall time"],
-            [
-                [k, fmt(v, "s") if isinstance(v, float | int) else v]
-                for k, v in meta.get("phases", {}).items()
-            ],
-        ),
+        phase_table(meta),
         "",
         "## Statistical rule",
         "",
@@ -643,15 +606,9 @@ def write_summary(
         meta.get("command", ""),
         "```",
         "",
-        md_table(
-            ["phase", "wall time"],
-            [
-                [k, fmt(v, "s") if isinstance(v, float | int) else v]
-                for k, v in meta.get("phases", {}).items()
-            ],
-        ),
+        phase_table(meta),
         "",
-        md_table(["item", "value"], [[k, v] for k, v in meta.get("machine", {}).items()]),
+        key_value_table(meta.get("machine", {})),
         "",
     ]
     out.write_text(portable("\n".join(lines), spec.study_dir))

@@ -1,5 +1,8 @@
 """The statistical rule behind every verdict, and the convergence measure. numpy only.
 
+The interval itself is :func:`quadrl.results.stats.t_interval` (re-exported here as
+``stats.t_interval`` / ``stats.Interval`` for the claims; the same objects).
+
 Rule (written in the report): for a claim "A is better than B" the per-seed differences
 ``d_i`` are oriented so that ``d > 0`` supports the claim (``d = B - A`` for a
 lower-is-better measure), paired by seed (a deterministic baseline is one number for all
@@ -23,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from quadrl.evaluation.metrics import student_t_quantile
+from quadrl.results.stats import Interval, t_interval
 
 HOLDS = "holds"
 FAILS = "does not hold"
@@ -35,32 +38,6 @@ NOT_MEASURED = "not measured"
 """Seconds (claim 8) when the runs shared the machine with other jobs."""
 VERDICTS = (HOLDS, FAILS, INCONCLUSIVE, NOT_TESTED, NOT_MEASURED)
 _UNTESTED = (NOT_TESTED, NOT_MEASURED)
-
-
-@dataclass(frozen=True)
-class Interval:
-    """Mean and Student-t interval of the finite values (NaN bounds when ``n < 2``)."""
-
-    mean: float
-    low: float
-    high: float
-    n: int
-    std: float
-
-
-def t_interval(values: ArrayLike, level: float = 0.95) -> Interval:
-    """Mean, sample std and two-sided ``level`` Student-t interval of the finite values."""
-    v = np.asarray(values, dtype=np.float64).ravel()
-    v = v[np.isfinite(v)]
-    n = int(v.size)
-    if n == 0:
-        return Interval(math.nan, math.nan, math.nan, 0, math.nan)
-    mean = float(v.mean())
-    if n < 2:
-        return Interval(mean, math.nan, math.nan, 1, math.nan)
-    std = float(v.std(ddof=1))
-    half = student_t_quantile(0.5 + level / 2, n - 1) * std / math.sqrt(n)
-    return Interval(mean, mean - half, mean + half, n, std)
 
 
 def verdict(ci: Interval) -> str:

@@ -17,6 +17,7 @@ from typing import Any
 
 from quadrl.reproduce.spec import StudySpec, make_spec
 from quadrl.reproduce.sweep import hydra_path
+from quadrl.results.machine import machine_info
 
 log = logging.getLogger("quadrl.reproduce")
 
@@ -109,14 +110,9 @@ def run_study(
     from quadrl.reproduce.data import load_study
     from quadrl.reproduce.evaluate import evaluate_all
     from quadrl.reproduce.figures import make_figures
-    from quadrl.reproduce.report import (
-        claims_text_table,
-        machine_info,
-        write_report,
-        write_summary,
-    )
+    from quadrl.reproduce.report import claims_text_table, write_report, write_summary
 
-    machine = machine_info()
+    machine = machine_info(load=False)  # the load is reported per phase
     results = []
     problems = False
     all_eval: list[dict[str, Any]] = []
@@ -206,8 +202,8 @@ def _write_meta(
     started: dt.datetime,
     eval_tasks: list[dict[str, Any]],
 ) -> None:
-    from quadrl.evaluation.io import write_json
     from quadrl.reproduce.sweep import portable
+    from quadrl.results.io import write_json
 
     prev = json.loads(path.read_text()) if path.is_file() else {}
     if isinstance(phases.get("train"), str) and "phases" in prev:

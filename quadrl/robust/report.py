@@ -10,16 +10,16 @@ envelope (the ``settled`` metric). Policies: one number per seed, then the mean 
 from __future__ import annotations
 
 import math
-import os
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from quadrl.evaluation.io import read_summary, run_metric
 from quadrl.reproduce.data import load_scores
-from quadrl.reproduce.stats import Interval, t_interval
+from quadrl.results.io import read_summary, run_metric
+from quadrl.results.machine import machine_info
+from quadrl.results.stats import t_interval
 from quadrl.robust.spec import BASELINES, LAGS, PAPER_ARMS, RobustSpec
 from quadrl.robust.study import Run
 
@@ -70,17 +70,13 @@ def collect(spec: RobustSpec, scenario_names: list[str]) -> dict[str, dict[str, 
     return out
 
 
-def _ci(values: list[float]) -> Interval:
-    return t_interval(values)
-
-
 def fmt(values: list[float] | None, digits: int = 1, pct: bool = False) -> str:
     """``mean [low, high] (n)`` over seeds, or the single value."""
     if not values:
         return "n/a"
     scale = 100.0 if pct else 1.0
     unit = " %" if pct else ""
-    ci = _ci(values)
+    ci = t_interval(values)
     if ci.n == 1:
         return f"{ci.mean * scale:.{digits}f}{unit}"
     return (
@@ -194,8 +190,11 @@ def arm_table(data: dict[str, dict[str, Any]]) -> list[str]:
 
 
 def environment_line() -> str:
-    load = os.getloadavg()
-    return f"{os.cpu_count()} CPUs, 1-min load {load[0]:.1f} when the report was written"
+    info = machine_info(packages=())
+    return (
+        f"{info['cpu']}, {info['cores']} cores, load average {info['load average']} when the "
+        "report was written"
+    )
 
 
 def figures(spec: RobustSpec) -> list[Path]:

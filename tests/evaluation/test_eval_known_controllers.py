@@ -27,8 +27,8 @@ from quadrl.evaluation import (
     end_of_training,
     evaluate,
 )
-from quadrl.evaluation.io import to_jsonable
 from quadrl.evaluation.rollout import rollout
+from quadrl.results.io import to_jsonable
 from quadrl.training.checkpoint import LoadedPolicy, load_policy
 from quadrl.training.factory import make_base_env
 

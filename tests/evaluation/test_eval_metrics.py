@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from quadrl.evaluation import metrics as m
+from quadrl.results import metrics as m
+from quadrl.results import stats as rstats
 
 
 def _stack(*axes: np.ndarray) -> np.ndarray:
@@ -154,13 +155,13 @@ def test_peak_rate_effort_and_saturation():
     ("df", "q"), [(1, 12.706204736), (4, 2.776445105), (10, 2.228138852), (30, 2.042272456)]
 )
 def test_student_t_quantile(df, q):
-    assert m.student_t_quantile(0.975, df) == pytest.approx(q, abs=1e-8)
-    assert m.student_t_quantile(0.025, df) == pytest.approx(-q, abs=1e-8)
+    assert rstats.student_t_quantile(0.975, df) == pytest.approx(q, abs=1e-8)
+    assert rstats.student_t_quantile(0.025, df) == pytest.approx(-q, abs=1e-8)
 
 
 def test_confidence_interval_of_known_sample():
     # [1..5]: mean 3, sample std sqrt(2.5), half-width t(0.975, 4) sqrt(2.5) / sqrt(5)
-    agg = m.aggregate(np.array([1.0, 2.0, 3.0, 4.0, 5.0]))
+    agg = rstats.aggregate(np.array([1.0, 2.0, 3.0, 4.0, 5.0]))
     half = 2.776445105 * math.sqrt(2.5) / math.sqrt(5)
     assert agg["mean"] == pytest.approx(3.0)
     assert agg["std"] == pytest.approx(math.sqrt(2.5))
@@ -171,10 +172,10 @@ def test_confidence_interval_of_known_sample():
 
 def test_aggregate_skips_non_finite_per_element():
     v = np.array([[1.0, np.inf], [3.0, 2.0], [np.nan, 4.0]])
-    agg = m.aggregate(v)
+    agg = rstats.aggregate(v)
     np.testing.assert_allclose(agg["mean"], [2.0, 3.0])
     np.testing.assert_array_equal(agg["n"], [2, 2])
-    one = m.aggregate(np.array([[1.0], [np.nan]]))
+    one = rstats.aggregate(np.array([[1.0], [np.nan]]))
     assert one["mean"][0] == 1.0 and math.isnan(one["std"][0]) and math.isnan(one["ci_low"][0])
 
 

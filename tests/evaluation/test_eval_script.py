@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quadrl.evaluation.io import Trajectories, read_summary
+from quadrl.results.io import Trajectories, read_summary
 
 ROOT = Path(__file__).resolve().parents[2]
 

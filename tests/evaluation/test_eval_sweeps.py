@@ -12,10 +12,10 @@ from quadrl.config import EnvConfig, ParamsConfig
 from quadrl.controllers.laws import get_preset
 from quadrl.evaluation.config import register_eval_configs, to_eval_config
 from quadrl.evaluation.controllers import PDBaseline
-from quadrl.evaluation.io import Trajectories, read_summary, run_metric
-from quadrl.evaluation.metrics import action_smoothness, mean_motor_output
 from quadrl.evaluation.rollout import evaluate
 from quadrl.evaluation.scenarios import ScenarioConfig, ScenarioError, expand
+from quadrl.results.io import Trajectories, read_summary, run_metric
+from quadrl.results.metrics import action_smoothness, mean_motor_output
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
 PD3 = PDBaseline(get_preset("param_iii"), "param_iii")
@@ -133,7 +133,7 @@ def test_mean_motor_output_is_the_mean_applied_throttle():
 
 
 def test_settled_needs_every_sample_of_the_window_in_the_band_and_no_exit():
-    from quadrl.evaluation.metrics import settled
+    from quadrl.results.metrics import settled
 
     e = np.zeros((4, 11, 3))  # dt 1 s, window 2 s: samples 8, 9, 10
     e[1, 9, 2] = 1.5  # one sample outside the band in the window

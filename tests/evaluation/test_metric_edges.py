@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from quadrl.evaluation import metrics as m
+from quadrl.results import metrics as m
 
 
 def _t(t_end: float, dt: float) -> np.ndarray:

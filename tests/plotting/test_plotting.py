@@ -69,7 +69,7 @@ def _solid_lines(ax) -> list:
 
 
 def test_each_response_panel_plots_that_axis_of_the_trajectories(eval_dirs, tmp_path, figures):
-    from quadrl.evaluation.io import Trajectories
+    from quadrl.results.io import Trajectories
 
     # run 1 marked as having left the envelope at 1 s: its line must end there
     t = Trajectories.load(eval_dirs["grid_pd1"] / "trajectories.npz")
@@ -96,7 +96,7 @@ def test_bars_are_the_summary_means_of_the_requested_metric(eval_dirs, tmp_path,
     # condition's runs (0 where none is finite)
     from matplotlib.container import BarContainer
 
-    from quadrl.evaluation.io import read_summary, run_metric
+    from quadrl.results.io import read_summary, run_metric
 
     summaries = [read_summary(eval_dirs[k] / "summary.json") for k in ("grid_pd3", "grid_pd1")]
     plotting.plot_mae_bars(
@@ -132,7 +132,7 @@ def test_bars_are_the_summary_means_of_the_requested_metric(eval_dirs, tmp_path,
 
 
 def test_error_vs_arm_length_plots_the_summed_iae_per_arm_length(eval_dirs, tmp_path, figures):
-    from quadrl.evaluation.io import read_summary, run_metric
+    from quadrl.results.io import read_summary, run_metric
 
     summaries = [eval_dirs[k] / "summary.json" for k in ("grid_pd3", "grid_pid")]
     plotting.plot_error_vs_arm_length(summaries, tmp_path / "arm.png")
@@ -169,7 +169,7 @@ def test_plotting_does_not_import_torch():
     import subprocess
 
     code = (
-        "import sys, quadrl.plotting, quadrl.evaluation.io, quadrl.evaluation.results; "
+        "import sys, quadrl.plotting, quadrl.results.io, quadrl.evaluation.results; "
         "print('torch' in sys.modules)"
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

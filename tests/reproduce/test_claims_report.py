@@ -63,9 +63,9 @@ def test_every_claim_gets_the_designed_verdict(study, expected_verdicts):
 
 
 def test_penalised_scores_count_a_crash_as_the_envelope_limit(study):
-    from quadrl.evaluation.io import Trajectories
     from quadrl.evaluation.results import EvalResult, compute_metrics
     from quadrl.reproduce.data import penalised_scores
+    from quadrl.results.io import Trajectories
 
     t = np.arange(201) * 0.02  # 4 s
     att = np.zeros((2, 201, 3))

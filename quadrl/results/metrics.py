@@ -1,4 +1,4 @@
-"""Step-response metrics and across-run statistics. Pure numpy, no torch.
+"""Step-response metrics: the one definition of each. Pure numpy, no torch.
 
 Every per-axis metric takes an attitude-error array ``error`` of shape ``(R, T, 3)`` in
 degrees (R runs, T samples ``t_k = k * dt`` from ``t_0 = 0``, axes roll/pitch/yaw) and
@@ -16,15 +16,20 @@ Conventions:
 - Step-response metrics (overshoot, rise time) use the normalised response
   ``y(t) = 1 - e(t) / e(0)``, which goes from 0 to 1 when the error is driven to 0.
   They are ``NaN`` for an axis whose ``|e(0)|`` does not exceed ``min_initial_deg``.
+- The steady-state window is :func:`final_window`, for every metric that has one.
+- *Penalised* scores (:func:`penalise_after_exit`) count a run that left the envelope at
+  the envelope limit from its first sample outside on, so that a crash scores worse than
+  any run that stays in; the metrics themselves stay undefined (NaN) there.
+
+Consumers (evaluation, reproduction, robustness study, benchmarks, PID tuner) import these
+functions; none keeps its own copy (``tests/test_results_core.py``).
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
-import scipy.stats
 from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
@@ -74,6 +79,53 @@ def _crossing_time(above: FloatArray, level: float, k: NDArray[np.int64], dt: fl
     return np.where(k == 0, 0.0, (k - 1 + frac) * dt)
 
 
+def final_window(num_samples: int, dt: float, window_s: float) -> NDArray[np.bool_]:
+    """The steady-state window: samples ``t_k = k dt`` with ``t_k >= t_end - window_s``
+    (101 of them for 2 s at dt = 0.02 s; a tolerance of ``1e-9 dt`` keeps the sample at
+    exactly ``t_end - window_s`` in). Every metric with a final window uses this one.
+
+    Args:
+        num_samples: T, the number of samples (``t_0 = 0`` .. ``t_end = (T - 1) dt``).
+        dt: sample period (s), > 0.
+        window_s: window length (s), > 0.
+
+    Returns:
+        ``(T,)`` bool.
+    """
+    dt = _check_dt(dt)
+    if not window_s > 0:
+        raise ValueError(f"window_s must be > 0, got {window_s!r}")
+    if not (isinstance(num_samples, int | np.integer) and num_samples >= 1):
+        raise ValueError(f"num_samples must be an int >= 1, got {num_samples!r}")
+    t = np.arange(num_samples) * dt
+    return t >= t[-1] - window_s - 1e-9 * dt
+
+
+def penalise_after_exit(error: ArrayLike, alive: ArrayLike, limit_deg: float) -> FloatArray:
+    """``|error|`` with every sample outside the envelope set to the envelope limit.
+
+    The scoring rule of the reproduction and robustness reports: a run that leaves the
+    envelope counts as ``limit_deg`` on every axis from its first sample outside on, so its
+    steady-state MAE and IAE (of this array) are worse than those of any run that stays in.
+
+    Args:
+        error: ``(R, T, 3)`` attitude error (deg).
+        alive: ``(R, T)`` bool, True while inside the envelope.
+        limit_deg: the envelope's half-width (deg), > 0.
+
+    Returns:
+        ``(R, T, 3)`` float64 absolute error (deg), finite where ``error`` is.
+    """
+    if not (math.isfinite(limit_deg) and limit_deg > 0):
+        raise ValueError(f"limit_deg must be a finite number > 0 (deg), got {limit_deg!r}")
+    e = np.abs(_as_error(error))
+    a = np.asarray(alive, dtype=bool)
+    if a.shape != e.shape[:2]:
+        raise ValueError(f"alive must have shape {e.shape[:2]}, got {a.shape}")
+    e[~a] = limit_deg
+    return e
+
+
 def steady_state_mae(error: ArrayLike, dt: float, window_s: float = 2.0) -> FloatArray:
     """Mean absolute error over the last ``window_s`` seconds (Figs. 9, 16).
 
@@ -89,11 +141,7 @@ def steady_state_mae(error: ArrayLike, dt: float, window_s: float = 2.0) -> Floa
         ``(R, 3)`` MAE in deg.
     """
     e = _as_error(error)
-    dt = _check_dt(dt)
-    if not window_s > 0:
-        raise ValueError(f"window_s must be > 0, got {window_s!r}")
-    t = np.arange(e.shape[1]) * dt
-    in_window = t >= t[-1] - window_s - 1e-9 * dt
+    in_window = final_window(e.shape[1], dt, window_s)
     return np.abs(e[:, in_window]).mean(axis=1)
 
 
@@ -114,11 +162,7 @@ def settled(
         ``(R,)`` 0.0 or 1.0.
     """
     e = _as_error(error)
-    dt = _check_dt(dt)
-    if not window_s > 0:
-        raise ValueError(f"window_s must be > 0, got {window_s!r}")
-    t = np.arange(e.shape[1]) * dt
-    in_window = t >= t[-1] - window_s - 1e-9 * dt
+    in_window = final_window(e.shape[1], dt, window_s)
     never_left = ~np.isnan(e).any(axis=(1, 2))
     with np.errstate(invalid="ignore"):
         inside = (np.abs(e[:, in_window]) <= band_deg).all(axis=(1, 2))
@@ -361,50 +405,3 @@ def mean_motor_output(applied: ArrayLike, alive: ArrayLike | None = None) -> Flo
     m = _action_mask(a, alive)
     with np.errstate(invalid="ignore"):
         return np.where(m, a.mean(axis=2), 0.0).sum(axis=1) / m.sum(axis=1)
-
-
-# ---------------------------------------------------------------------------- statistics
-def student_t_quantile(p: float, df: float) -> float:
-    """Quantile of Student's t with ``df`` degrees of freedom (``scipy.stats.t.ppf``).
-
-    Args:
-        p: probability in (0, 1).
-        df: degrees of freedom, > 0.
-    """
-    if not 0 < p < 1:
-        raise ValueError(f"p must be in (0, 1), got {p!r}")
-    if not df > 0:
-        raise ValueError(f"df must be > 0, got {df!r}")
-    return float(scipy.stats.t.ppf(p, df))
-
-
-def aggregate(values: ArrayLike, level: float = 0.95) -> dict[str, Any]:
-    """Mean, sample std and Student-t confidence interval over the first axis.
-
-    Non-finite entries (``NaN`` undefined, ``inf`` never happened) are left out element by
-    element; ``n`` says how many finite values each statistic used. With ``n < 2`` the std
-    and the interval are NaN.
-
-    Args:
-        values: ``(n, *S)`` one row per run or seed.
-        level: confidence level of the interval.
-
-    Returns:
-        ``{"mean", "std", "ci_low", "ci_high"}`` arrays of shape ``S`` and ``"n"`` (ints).
-    """
-    v = np.asarray(values, dtype=np.float64)
-    if v.ndim == 0 or v.shape[0] == 0:
-        raise ValueError(f"aggregate needs at least one row, got shape {v.shape}")
-    finite = np.isfinite(v)
-    n = finite.sum(axis=0)
-    x = np.where(finite, v, 0.0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mean = np.where(n > 0, x.sum(axis=0) / n, np.nan)
-        dev = np.where(finite, v - mean, 0.0)
-        std = np.where(n > 1, np.sqrt((dev**2).sum(axis=0) / (n - 1)), np.nan)
-        t = np.vectorize(
-            lambda k: student_t_quantile(0.5 + level / 2, k - 1) if k > 1 else np.nan,
-            otypes=[np.float64],
-        )(n)
-        half = t * std / np.sqrt(n)
-    return {"mean": mean, "std": std, "ci_low": mean - half, "ci_high": mean + half, "n": n}
