@@ -14,18 +14,9 @@ defaults:
   - override hydra/job_logging: console
   - _self_
 
-checkpoint: null           # checkpoint.pt or a training run dir (controller=policy)
-device: cpu
-dtype: float64             # float64: a run's numbers do not depend on its batch; float32: training numerics
-env_from_checkpoint: true  # with a checkpoint: its training airframe, plus any explicit env.* override
-plot: true
-
-metrics:
-  band_deg: 1.0            # settling band (deg); also the least initial error for overshoot/rise
-  settling_hold_s: 1.0     # settled only if it then stays in the band this long before the end
-  steady_state_window_s: 2.0
-  rise_low: 0.1
-  rise_high: 0.9
+# Every other key keeps the schema default of quadrl.evaluation.config.EvalAppConfig:
+# checkpoint (null; a checkpoint.pt or a run dir for controller=policy), device, dtype,
+# env_from_checkpoint, plot, metrics.* (docs/configuration.md).
 
 # The dir names the scenario and what was evaluated (pd-<sas>, pid, or the checkpoint's
 # variant and seed); microseconds keep two evals started in the same second apart.

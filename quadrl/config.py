@@ -1,25 +1,39 @@
 """Structured config schemas (Hydra ConfigStore) with range validation.
 
-YAML under ``conf/`` holds the values; these dataclasses hold the types, the defaults and the
-checks. :func:`to_run_config` turns a composed ``DictConfig`` into typed objects and runs
-every check before any work starts; a failure raises :class:`ConfigError` naming the key.
+These dataclasses hold the types, the defaults and the checks (the airframe's defaults come
+from :mod:`quadrl.dynamics`); the YAML group files under ``conf/`` hold only how a preset
+differs from them. :func:`to_train_config` turns a composed ``DictConfig`` into typed
+objects and runs every check before any work starts; a failure raises :class:`ConfigError`
+naming the key. :func:`load_train_config` does the same for a stored run's config.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import math
 import re
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
+from quadrl.dynamics.nonideal import NonidealParams, check_value
+from quadrl.dynamics.params import ANGLE_LIMIT_DEG, RATE_LIMIT_DEG, QuadrotorParams
+from quadrl.dynamics.randomization import parse_distribution
 from quadrl.errors import ConfigError
 from quadrl.schema import doc
 
-__all__ = ["ConfigError", "TrainConfig", "check_keys", "register_configs", "to_train_config"]
+__all__ = [
+    "ConfigError",
+    "TrainConfig",
+    "check_keys",
+    "load_train_config",
+    "register_configs",
+    "to_train_config",
+]
 
 LOSSES = ("clip", "dwc")
 AGGREGATIONS = ("product", "mean")
@@ -50,92 +64,123 @@ def check_device(value: Any, key: str = "device") -> None:
     )
 
 
+_QP = {f.name: f.default for f in dataclasses.fields(QuadrotorParams)}
+_NI = {f.name: f.default for f in dataclasses.fields(NonidealParams)}
+
 _PARAMS_ERROR = re.compile(r"QuadrotorParams\.(\w+) must be (.*?)(?:, got .*)?$")
 
 
 @dataclass
 class ParamsConfig:
-    """Airframe, SI units (Table 2 plus the decisions of docs/deviations.md); limits in degrees."""
+    """Airframe, SI units (Table 2 plus the decisions of docs/deviations.md); limits in degrees.
+
+    The defaults are those of :class:`~quadrl.dynamics.params.QuadrotorParams` and
+    :class:`~quadrl.dynamics.nonideal.NonidealParams` (one source); this class adds the
+    config's documentation and reports their checks by config key.
+    """
 
     arm_length: float = doc(
-        0.31, help="L, rotor-to-centre distance", unit="m", valid="> 0", source="Table 2"
+        _QP["arm_length"],
+        help="L, rotor-to-centre distance",
+        unit="m",
+        valid="> 0",
+        source="Table 2",
     )
     thrust_coeff: float = doc(
-        0.000572, help="b, thrust per unit Omega^2", unit="N s^2", valid="> 0", source="Table 2"
+        _QP["thrust_coeff"],
+        help="b, thrust per unit Omega^2",
+        unit="N s^2",
+        valid="> 0",
+        source="Table 2",
     )
     yaw_coeff: float = doc(
-        0.000172,
+        _QP["yaw_coeff"],
         help="K_psi = c * b, rotor reaction (yaw) torque per unit Omega^2",
         unit="N m s^2",
         valid="> 0",
         source="Table 2, decision 3",
     )
     rotor_inertia: float = doc(
-        0.0073,
+        _QP["rotor_inertia"],
         help="I_p, rotor inertia in the gyroscopic term",
         unit="kg m^2",
         valid=">= 0",
         source="Table 2",
     )
     inertia_x: float = doc(
-        0.008, help="I_x, roll inertia", unit="kg m^2", valid="> 0", source="Table 2"
+        _QP["inertia_x"], help="I_x, roll inertia", unit="kg m^2", valid="> 0", source="Table 2"
     )
     inertia_y: float = doc(
-        0.008, help="I_y, pitch inertia", unit="kg m^2", valid="> 0", source="Table 2"
+        _QP["inertia_y"], help="I_y, pitch inertia", unit="kg m^2", valid="> 0", source="Table 2"
     )
     inertia_z: float = doc(
-        0.03, help="I_z, yaw inertia", unit="kg m^2", valid="> 0", source="Table 2"
+        _QP["inertia_z"], help="I_z, yaw inertia", unit="kg m^2", valid="> 0", source="Table 2"
     )
     drag_x: float = doc(
-        0.001, help="d_phi, roll rotational drag", unit="N m s", valid=">= 0", source="Table 2"
+        _QP["drag_x"],
+        help="d_phi, roll rotational drag",
+        unit="N m s",
+        valid=">= 0",
+        source="Table 2",
     )
     drag_y: float = doc(
-        0.001, help="d_theta, pitch rotational drag", unit="N m s", valid=">= 0", source="Table 2"
+        _QP["drag_y"],
+        help="d_theta, pitch rotational drag",
+        unit="N m s",
+        valid=">= 0",
+        source="Table 2",
     )
     drag_z: float = doc(
-        0.001, help="d_psi, yaw rotational drag", unit="N m s", valid=">= 0", source="Table 2"
+        _QP["drag_z"],
+        help="d_psi, yaw rotational drag",
+        unit="N m s",
+        valid=">= 0",
+        source="Table 2",
     )
     omega_max: float = doc(
-        100.0,
+        _QP["omega_max"],
         help="Omega_m, rotor speed at full throttle (throttle a = Omega^2 / Omega_m^2)",
         unit="rad/s",
         valid="> 0",
         source="decision 1",
     )
     total_lift: float = doc(
-        2.0,
+        _QP["total_lift"],
         help="T of Eq. 17: summed throttle of the four rotors when level",
         unit="throttle",
         valid="(0, 4]",
         source="decision 2",
     )
-    dt: float = doc(0.02, help="control step", unit="s", valid="> 0", source="Table 1")
+    dt: float = doc(_QP["dt"], help="control step", unit="s", valid="> 0", source="Table 1")
     rate_limit_deg: float = doc(
-        258.0,
+        RATE_LIMIT_DEG,
         help="body rates are clamped to +-this after every (sub-)step",
         unit="deg/s",
         valid="> 0",
         source="Sec. IV, decision 6",
     )
     angle_limit_deg: float = doc(
-        45.0,
+        ANGLE_LIMIT_DEG,
         help="flight envelope: an episode terminates when any angle leaves +-this",
         unit="deg",
         valid="(0, 90)",
         source="Sec. IV",
     )
     integrator: str = doc(
-        "euler",
+        _QP["integrator"],
         help="integration scheme of Eqs. 1-4",
         valid="euler, rk4",
         source="decision 5",
     )
     substeps: int = doc(
-        1, help="integration sub-steps per control step", valid="int >= 1", source="decision 5"
+        _QP["substeps"],
+        help="integration sub-steps per control step",
+        valid="int >= 1",
+        source="decision 5",
     )
     # actuator, sensor and disturbance models (quadrl.dynamics.NonidealParams); 0 = off
     motor_tau_rise: float = doc(
-        0.0,
+        _NI["motor_tau_rise"],
         help="time constant of the first-order rotor-speed lag while the rotor speeds up; "
         "0 = no lag (the paper)",
         unit="s",
@@ -143,49 +188,49 @@ class ParamsConfig:
         source="quadrl (docs/robust.md)",
     )
     motor_tau_fall: float = doc(
-        0.0,
+        _NI["motor_tau_fall"],
         help="rotor-speed lag time constant while the rotor slows down; 0 = no lag",
         unit="s",
         valid=">= 0",
         source="quadrl (docs/robust.md)",
     )
     command_delay: int = doc(
-        0,
+        _NI["command_delay"],
         help="whole control steps between a command and its application",
         unit="steps",
         valid="int >= 0",
         source="quadrl (docs/robust.md)",
     )
     noise_attitude_deg: float = doc(
-        0.0,
+        _NI["noise_attitude_deg"],
         help="std of the white noise on the observed attitude",
         unit="deg",
         valid=">= 0",
         source="quadrl (docs/robust.md)",
     )
     noise_rates_deg: float = doc(
-        0.0,
+        _NI["noise_rates_deg"],
         help="std of the white noise on the observed rates",
         unit="deg/s",
         valid=">= 0",
         source="quadrl (docs/robust.md)",
     )
     bias_attitude_deg: float = doc(
-        0.0,
+        _NI["bias_attitude_deg"],
         help="per-episode attitude bias, uniform in +-this per axis",
         unit="deg",
         valid=">= 0",
         source="quadrl (docs/robust.md)",
     )
     bias_rates_deg: float = doc(
-        0.0,
+        _NI["bias_rates_deg"],
         help="per-episode rate bias, uniform in +-this per axis",
         unit="deg/s",
         valid=">= 0",
         source="quadrl (docs/robust.md)",
     )
     disturbance_torque: float = doc(
-        0.0,
+        _NI["disturbance_torque"],
         help="constant external torque per episode, uniform in +-this x the control "
         "authority per axis",
         unit="fraction",
@@ -193,13 +238,13 @@ class ParamsConfig:
         source="quadrl (docs/robust.md)",
     )
     impulse_prob: float = doc(
-        0.0,
+        _NI["impulse_prob"],
         help="probability per env and step of a one-step torque impulse",
         valid="[0, 1]",
         source="quadrl (docs/robust.md)",
     )
     impulse_torque: float = doc(
-        0.0,
+        _NI["impulse_torque"],
         help="impulse torque, uniform in +-this x the control authority per axis",
         unit="fraction",
         valid=">= 0",
@@ -208,8 +253,6 @@ class ParamsConfig:
 
     def __post_init__(self) -> None:
         # the dynamics' own checks (one definition of each bound), reported by config key
-        from quadrl.dynamics.params import QuadrotorParams
-
         values = {k: getattr(self, k) for k in QuadrotorParams.physical_fields()}
         for k in ("rate_limit_deg", "angle_limit_deg"):
             v = getattr(self, k)
@@ -442,8 +485,6 @@ class EnvConfig:
 
 def _check_env_models(cfg: EnvConfig) -> None:
     """The actuator/sensor fields, the distributions and the observation options."""
-    from quadrl.dynamics.nonideal import NonidealParams, check_value
-    from quadrl.dynamics.randomization import parse_distribution
 
     for name in NonidealParams.fields():
         try:
@@ -1135,3 +1176,31 @@ def to_train_config(cfg: DictConfig) -> TrainConfig:
     if not isinstance(obj, TrainConfig):
         raise ConfigError(f"expected a train config, got {type(obj).__name__}")
     return obj
+
+
+def load_train_config(source: DictConfig | dict[str, Any] | str | Path) -> TrainConfig:
+    """A stored run's typed, validated config: ``source`` is a run's ``config.yaml`` (its
+    path, or the run dir holding it) or a plain/Omega mapping (e.g. a checkpoint's
+    ``config``), merged over the schema so that keys added since it was written take their
+    defaults. Raises :class:`ConfigError` naming the first bad key (a missing file:
+    FileNotFoundError)."""
+    if isinstance(source, str | Path):
+        path = Path(source)
+        loaded = OmegaConf.load(path / "config.yaml" if path.is_dir() else path)
+        if not isinstance(loaded, DictConfig):
+            raise ConfigError(f"{path} does not hold a config mapping")
+        node = loaded
+    else:
+        node = OmegaConf.create(source) if isinstance(source, dict) else source
+    return to_train_config(over_schema(node))
+
+
+def over_schema(node: DictConfig | dict[str, Any]) -> DictConfig:
+    """``node`` merged over :class:`TrainConfig`'s schema (typed, defaults for absent keys);
+    a wrong type or an unknown key raises :class:`ConfigError`."""
+    try:
+        merged = OmegaConf.merge(OmegaConf.structured(TrainConfig), node)
+    except Exception as err:
+        raise ConfigError(" ".join(str(err).split())) from None
+    assert isinstance(merged, DictConfig)
+    return merged

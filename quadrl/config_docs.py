@@ -20,6 +20,7 @@ from omegaconf import OmegaConf
 
 from quadrl.config import TrainConfig
 from quadrl.evaluation.config import EvalAppConfig, register_eval_configs
+from quadrl.evaluation.scenarios import SCENARIO_DOCS
 from quadrl.schema import FieldDoc, field_doc
 
 SHARED_EVAL_SECTIONS = ("env", "sas")
@@ -83,6 +84,10 @@ def _cell(text: str) -> str:
     return text.replace("|", "\\|") if text else "-"
 
 
+STORED_GROUP_DOCS: dict[str, dict[str, str]] = {"scenario": SCENARIO_DOCS}
+"""Group options registered in Hydra's ConfigStore instead of a YAML file, with their text."""
+
+
 class Composer:
     """Composes configs from a ``conf/`` dir (Hydra's compose API, no run dir)."""
 
@@ -104,9 +109,14 @@ class Composer:
         return {str(k): str(v) for k, v in chosen.items() if "/" not in str(k)}
 
     def options(self, group: str) -> list[str]:
-        return sorted(p.stem for p in (self.conf_dir / group).glob("*.yaml"))
+        """The group's YAML files and its ConfigStore entries (the built-in scenarios)."""
+        files = {p.stem for p in (self.conf_dir / group).glob("*.yaml")}
+        return sorted(files | set(STORED_GROUP_DOCS.get(group, {})))
 
     def description(self, group: str, option: str) -> str:
+        stored = STORED_GROUP_DOCS.get(group, {})
+        if option in stored:
+            return stored[option]
         lines = []
         for line in (self.conf_dir / group / f"{option}.yaml").read_text().splitlines():
             if not line.startswith("#"):

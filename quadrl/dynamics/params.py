@@ -13,6 +13,10 @@ ParamValue = float | torch.Tensor
 """A scalar, or a per-env tensor of shape ``(N,)`` (one value per airframe in a batch)."""
 
 INTEGRATORS = ("euler", "rk4")
+RATE_LIMIT_DEG = 258.0
+"""Default |body rate| clamp (deg/s; Sec. IV): ``QuadrotorParams.rate_limit`` in rad/s."""
+ANGLE_LIMIT_DEG = 45.0
+"""Default flight envelope (deg; Sec. IV): ``QuadrotorParams.angle_limit`` in rad."""
 
 # Fields that may be per-env tensors, with the lower bound each must respect and whether
 # the bound itself is allowed.
@@ -71,8 +75,8 @@ class QuadrotorParams:
     omega_max: ParamValue = 100.0
     total_lift: ParamValue = 2.0
     dt: float = 0.02
-    rate_limit: float = math.radians(258.0)
-    angle_limit: float = math.radians(45.0)
+    rate_limit: float = math.radians(RATE_LIMIT_DEG)
+    angle_limit: float = math.radians(ANGLE_LIMIT_DEG)
     integrator: str = "euler"
     substeps: int = 1
 

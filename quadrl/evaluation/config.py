@@ -1,6 +1,8 @@
 """Structured config of ``scripts/eval.py`` (``conf/eval.yaml``) and its validation.
 
-Groups: ``scenario/`` (:class:`~quadrl.evaluation.scenarios.ScenarioConfig`), ``controller/``
+Groups: ``scenario/`` (:class:`~quadrl.evaluation.scenarios.ScenarioConfig`; its options are
+the built-in :data:`~quadrl.evaluation.scenarios.SCENARIOS`, registered in Hydra's
+ConfigStore by :func:`register_eval_configs`: one definition, no YAML copy), ``controller/``
 (:class:`ControllerConfig`), ``sas/`` (the PD gains of ``controller=pd``) and ``env/`` (the
 airframe, :class:`~quadrl.config.EnvConfig`). :func:`to_eval_config` returns the typed config
 after every check, so that bad input fails before any work.
@@ -25,7 +27,7 @@ from quadrl.config import (
     variant_name,
 )
 from quadrl.evaluation.results import MetricOptions
-from quadrl.evaluation.scenarios import ScenarioConfig, ScenarioError, expand
+from quadrl.evaluation.scenarios import SCENARIOS, ScenarioConfig, ScenarioError, expand
 from quadrl.schema import doc
 
 CONTROLLERS = ("policy", "pd", "pid")
@@ -157,10 +159,14 @@ class EvalAppConfig:
 
 
 def register_eval_configs() -> None:
-    """Register ``eval_schema`` (and the training schemas the shared groups may use), and
-    the ``${eval_label:controller,sas,checkpoint}`` resolver of the run-dir name."""
+    """Register ``eval_schema`` (and the training schemas the shared groups may use), the
+    built-in scenarios as the ``scenario`` group (``scenario=tracking`` ...), and the
+    ``${eval_label:controller,sas,checkpoint}`` resolver of the run-dir name."""
     register_configs()
-    ConfigStore.instance().store(name="eval_schema", node=EvalAppConfig)
+    cs = ConfigStore.instance()
+    cs.store(name="eval_schema", node=EvalAppConfig)
+    for name, scenario in SCENARIOS.items():
+        cs.store(group="scenario", name=name, node=scenario)
     if not OmegaConf.has_resolver("eval_label"):
         OmegaConf.register_new_resolver("eval_label", eval_label)
 

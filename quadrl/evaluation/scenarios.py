@@ -13,9 +13,9 @@ all simulated in one batched rollout:
 - ``params_zip=True``: the ``params`` lists are first zipped into one sweep axis (equally
   long, or of length 1), e.g. ``motor_tau_rise`` and ``motor_tau_fall`` together.
 
-The YAML files in ``conf/scenario/`` hold the same values as :data:`SCENARIOS` (a test
-keeps them equal); the library uses :data:`SCENARIOS` so that it does not depend on where
-``conf/`` lies.
+:data:`SCENARIOS` is the one definition of the built-in scenarios: the library uses it
+directly, and :func:`quadrl.evaluation.config.register_eval_configs` registers each entry as
+an option of the Hydra ``scenario`` group (``scripts/eval.py scenario=worst_case``).
 """
 
 from __future__ import annotations
@@ -175,6 +175,20 @@ SCENARIOS: dict[str, ScenarioConfig] = {
         duration_s=10.0,
     ),
 }
+
+
+SCENARIO_DOCS: dict[str, str] = {
+    "tracking": "Figs. 8/9 (Sec. IV.A.1): from [-30, -20, -10] deg to level, 10 s.",
+    "robustness_size": "Figs. 10/11, robustness case I: arm length 0.1 ... 1.2 m (12 runs, "
+    "inertia and mass unchanged) from [-15, -10, -10] deg, 10 s.",
+    "robustness_init": "Fig. 12, robustness case II: 20 seeded random starts, uniform in "
+    '+-30 deg per axis (the "safe range"), 10 s.',
+    "stability": "Figs. 15/16 (Sec. IV.B.2): from [-30, -30, -30] deg, 8 s.",
+    "worst_case": "Fig. 19 (Sec. IV.C.2): L = 1.5 m from [-40, -40, -40] deg, 10 s.",
+    "robustness_grid": "Robustness map (not in the paper): 15 arm lengths 0.1 ... 1.5 m x 8 "
+    "starts [-5k, -5k, -5k] deg (k = 1 ... 8), 120 runs in one batch, 10 s.",
+}
+"""What each built-in scenario is (docs/configuration.md's group table)."""
 
 
 def get_scenario(name: str) -> ScenarioConfig:

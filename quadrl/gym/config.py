@@ -15,7 +15,7 @@ from quadrl.controllers.laws import PRESETS
 
 
 def env_config(base: EnvConfig | None = None, **keys: Any) -> EnvConfig:
-    """``base`` (default: :class:`EnvConfig`'s defaults, i.e. ``conf/env/default.yaml``)
+    """``base`` (default: :class:`EnvConfig`'s defaults, the paper's airframe as ``env=default``)
     with ``keys`` merged in; ``params`` may be a dict of airframe keys.
 
     Raises:

@@ -61,7 +61,7 @@ class AttitudeVectorEnv(VectorEnv):
         autoreset_mode: an :class:`~gymnasium.vector.AutoresetMode` or its value string.
         device: torch device of the simulation (outputs are numpy on the host).
         env_cfg: an :class:`~quadrl.config.EnvConfig` to start from (default: its defaults,
-            the same as ``conf/env/default.yaml``).
+            the paper's airframe, as ``env=default``).
         **env_keys: any :class:`~quadrl.config.EnvConfig` key, e.g.
             ``episode_length_s=10.0``, ``params={"arm_length": 0.5}``.
     """

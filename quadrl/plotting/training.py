@@ -14,6 +14,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
+from quadrl.config import load_train_config
 from quadrl.plotting._common import colour_map, new_figure, save
 
 logger = logging.getLogger(__name__)
@@ -142,10 +143,6 @@ def group_runs_by_variant(paths: Sequence[str | Path]) -> dict[str, list[Path]]:
     ``config.yaml`` are taken). The variant is read from ``config.yaml``
     (:attr:`quadrl.config.TrainConfig.variant`).
     """
-    from omegaconf import OmegaConf
-
-    from quadrl.config import TrainConfig
-
     out: dict[str, list[Path]] = {}
     for p in map(Path, paths):
         runs = (
@@ -156,11 +153,7 @@ def group_runs_by_variant(paths: Sequence[str | Path]) -> dict[str, list[Path]]:
         if not runs:
             raise FileNotFoundError(f"{p} is neither a training run dir nor a sweep dir")
         for run in runs:
-            merged = OmegaConf.merge(
-                OmegaConf.structured(TrainConfig), OmegaConf.load(run / "config.yaml")
-            )
-            cfg = OmegaConf.to_object(merged)
-            assert isinstance(cfg, TrainConfig)
+            cfg = load_train_config(run)
             out.setdefault(cfg.variant, []).append(run)
     return out
 

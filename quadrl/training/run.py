@@ -22,7 +22,7 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import DictConfig, OmegaConf
 
 from quadrl.cli import one_line
-from quadrl.config import TrainConfig, flat_value, to_train_config
+from quadrl.config import TrainConfig, flat_value, over_schema, to_train_config
 from quadrl.errors import ConfigError, DivergenceError, RunDirError
 from quadrl.rundir import RunDir, remove_if_empty
 from quadrl.training.checkpoint import (
@@ -171,8 +171,7 @@ def plan(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = Non
         if key in RESUME_OVERRIDABLE:
             OmegaConf.update(saved, key, flat_value(OmegaConf.select(cfg, key)), force_add=True)
     OmegaConf.update(saved, "resume", str(ckpt))
-    merged = OmegaConf.merge(OmegaConf.structured(TrainConfig), saved)
-    assert isinstance(merged, DictConfig)
+    merged = over_schema(saved)
     typed = to_train_config(merged)
     container = _container(merged)
     iteration = int(payload["iteration"])

@@ -29,14 +29,34 @@ def _compose(overrides: list[str]):
 
 
 @pytest.mark.parametrize("name", sorted(SCENARIOS))
-def test_yaml_scenario_equals_registry(name):
+def test_scenario_group_option_is_the_registry_entry(name):
+    # scenario=<name> composes the one definition (SCENARIOS), registered in the ConfigStore
     cfg = _compose(["controller=pd", f"scenario={name}"])
     app = to_eval_config(cfg)
     assert app.scenario == SCENARIOS[name]
 
 
-def test_every_yaml_scenario_is_registered():
-    assert {p.stem for p in (CONF / "scenario").glob("*.yaml")} == set(SCENARIOS)
+def test_every_scenario_is_documented():
+    from quadrl.evaluation.scenarios import SCENARIO_DOCS
+
+    assert set(SCENARIO_DOCS) == set(SCENARIOS)
+
+
+def test_no_yaml_copy_of_the_scenarios():
+    # one source per value: a conf/scenario/ file would shadow or duplicate the registry
+    assert not (CONF / "scenario").exists()
+
+
+def test_scenario_override_on_a_registered_option():
+    cfg = _compose(["controller=pd", "scenario=worst_case", "scenario.arm_length=[0.8]"])
+    app = to_eval_config(cfg)
+    assert app.scenario.arm_length == [0.8]
+    assert app.scenario.initial_attitude_deg == SCENARIOS["worst_case"].initial_attitude_deg
+
+
+def test_unknown_scenario_option_is_refused():
+    with pytest.raises(Exception, match="nope"):
+        _compose(["controller=pd", "scenario=nope"])
 
 
 def test_paper_scenarios():
