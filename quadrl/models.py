@@ -15,7 +15,7 @@ from torch import Tensor, nn
 from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
 
 from quadrl import keys
-from quadrl.objectives.distributions import gaussian_log_prob
+from quadrl.distributions import gaussian_log_prob
 
 INITS = ("orthogonal", "normal")
 

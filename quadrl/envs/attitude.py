@@ -16,6 +16,7 @@ from quadrl.controllers.laws import PDGains, sas_throttle
 from quadrl.dynamics import DynamicsCoefficients, NonidealParams, QuadrotorParams, integrate
 from quadrl.dynamics.randomization import draw, parse_distribution
 from quadrl.envs.nonideal import NonidealModels
+from quadrl.transforms import StabilityAugmentationTransform
 
 PRIVILEGED_REFERENCE = {"motor_tau_rise": 0.1, "motor_tau_fall": 0.1, "command_delay": 5.0}
 """Scales (s, s, steps) of the actuator fields in the privileged vector."""
@@ -388,8 +389,6 @@ class QuadrotorAttitudeEnv(EnvBase):
                 ``total_lift`` if any; otherwise this env's per-env lift, as the transform
                 would take from its parent).
         """
-        from quadrl.transforms import StabilityAugmentationTransform
-
         if not isinstance(transform, StabilityAugmentationTransform):
             raise TypeError(
                 f"fuse_sas needs a StabilityAugmentationTransform, got {type(transform).__name__}"

@@ -6,8 +6,8 @@ over a ``Normal``) and the critic through a ``ValueOperator``; the analytic entr
 checked with ``entropy.isfinite().all()``, a host sync on CUDA. For the actors of
 :func:`quadrl.models.build_actor` and a plain ``ValueOperator`` critic the same numbers
 come from calling the two ``nn.Module`` s on the observation tensor and evaluating the
-Gaussian formulas once (:func:`~quadrl.objectives.distributions.gaussian_log_prob`,
-:func:`~quadrl.objectives.distributions.gaussian_entropy`), op for op as
+Gaussian formulas once (:func:`~quadrl.distributions.gaussian_log_prob`,
+:func:`~quadrl.distributions.gaussian_entropy`), op for op as
 ``torch.distributions.Normal`` does, so the losses, their gradients and what is learned are
 unchanged. :class:`LeanPathMixin` overrides the three hooks of ``PPOLoss`` that do this
 (``_get_cur_log_prob``, ``_get_entropy``, ``loss_critic``) and falls back to TorchRL's own
@@ -29,7 +29,8 @@ from torchrl.objectives.ppo import PPOLoss, _clip_value_loss
 from torchrl.objectives.utils import distance_loss
 
 from quadrl import keys
-from quadrl.objectives.distributions import gaussian_entropy, gaussian_log_prob
+from quadrl.distributions import gaussian_entropy, gaussian_log_prob
+from quadrl.models import gaussian_head
 
 
 class LeanGaussian:
@@ -80,8 +81,6 @@ class LeanPathMixin:
     tensor_keys: Any
 
     def _lean_head(self) -> nn.Module | None:
-        from quadrl.models import gaussian_head  # models imports this package
-
         cached = self.__dict__.get("_lean_head_cache")
         if cached is None:
             ok = (

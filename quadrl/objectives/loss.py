@@ -20,8 +20,8 @@ from torch.distributions import Distribution
 from torchrl.objectives import ClipPPOLoss
 
 from quadrl import keys
+from quadrl.distributions import joint_distribution, per_dimension_log_prob
 from quadrl.objectives import dwc
-from quadrl.objectives.distributions import joint_distribution, per_dimension_log_prob
 from quadrl.objectives.lean import LeanGaussian, LeanPathMixin
 
 ON_POLICY = "on_policy"

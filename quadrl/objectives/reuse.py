@@ -18,7 +18,7 @@ from tensordict.utils import NestedKey
 from torch import Tensor
 
 from quadrl import keys
-from quadrl.objectives.distributions import per_dimension_log_prob
+from quadrl.distributions import per_dimension_log_prob
 from quadrl.objectives.loss import IS_TRACE, ON_POLICY
 
 

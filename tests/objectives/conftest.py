@@ -17,7 +17,7 @@ from torch import Tensor, nn
 from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
 
 from quadrl import keys
-from quadrl.objectives.distributions import per_dimension_log_prob
+from quadrl.distributions import per_dimension_log_prob
 
 OBS_DIM = 3
 
