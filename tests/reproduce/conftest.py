@@ -208,3 +208,9 @@ def synthetic_study(tmp_path_factory) -> StudySpec:
 def expected_verdicts() -> dict[str, str]:
     """The verdict each claim must get on the synthetic study."""
     return dict(EXPECTED)
+
+
+@pytest.fixture(scope="module")
+def study_builder():
+    """:func:`build_study`, for tests that need a synthetic study with other settings."""
+    return build_study
