@@ -31,17 +31,20 @@ def test_dwc_claims_are_not_tested_below_the_cut(low):
 
 
 def test_findings_without_dwc_keep_their_verdicts_below_the_cut(low, expected_verdicts):
-    # claim 4 (SAS vs PPO) and claim 7 (the PD laws alone) do not involve DWC
-    for cid in ("4", "5", "7"):
+    # claims 3 (each RL variant against the PID), 4-5 (SAS against PPO) and 7 (the PD laws
+    # alone) compare no DWC variant with a variant without DWC
+    for cid in ("3", "4", "5", "7"):
         assert low[cid].verdict == expected_verdicts[cid], cid
         assert "not tested" not in {f.verdict for f in low[cid].findings}
-    # claim 3: PPO vs the PID is decided; only PPO-DWC's own finding is gated
-    by_key = {f.key: f for f in low["3"].findings}
-    assert {f.verdict for f in by_key.values()} - {"not tested"}
-    assert any(f.verdict == "not tested" for f in by_key.values())
 
 
-def test_the_cut_itself_counts_as_tested(study_builder, tmp_path, expected_verdicts):
-    at = _claims(study_builder, tmp_path, binding=BINDING_CUT)
+def test_claim6_gates_only_its_comparisons_with_variants_without_dwc(low):
+    findings = low["6"].findings
+    gated = [f for f in findings if f.verdict == "not tested"]
+    assert gated and len(gated) < len(findings)
+
+
+def test_just_above_the_cut_the_claims_are_tested(study_builder, tmp_path, expected_verdicts):
+    at = _claims(study_builder, tmp_path, binding=BINDING_CUT * 1.05)
     assert at["1"].verdict == expected_verdicts["1"]
     assert at["2"].verdict == expected_verdicts["2"]
