@@ -7,7 +7,10 @@
 
 Writes summary.json, metrics.csv, trajectories.npz and the figures into the Hydra run dir
 and prints a table. Config: conf/eval.yaml (schema quadrl.evaluation.config.EvalAppConfig).
-Exit status as scripts/train.py (docs/reliability.md).
+Exit status as scripts/train.py (docs/reliability.md); a sweep (``-m``, e.g. over
+``scenario=`` or ``checkpoint=``) runs every job on its own, writes ``FAILED`` into the dir
+of a job that fails, ``summary.csv`` / ``summary.md`` into the sweep dir, and exits with the
+number of jobs that did not finish.
 """
 
 from __future__ import annotations
@@ -16,22 +19,34 @@ from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from quadrl.cli import handle_errors
+from quadrl.cli import handle_errors, hydra_errors
 from quadrl.evaluation.config import register_eval_configs
 
 register_eval_configs()
 
 
+@hydra_errors("eval.py")
 @hydra.main(version_base="1.3", config_path="../conf", config_name="eval")
 def main(cfg: DictConfig) -> None:
-    from quadrl.evaluation.script import evaluate_into
+    from quadrl.evaluation.script import EVAL_ARTEFACTS, evaluate_into
+    from quadrl.sweeps import run_isolated
 
     hc = HydraConfig.get()
     out_dir = Path(hc.runtime.output_dir)
-    with handle_errors("eval.py"):
-        text = evaluate_into(cfg, out_dir, list(hc.overrides.task))
+    overrides = list(hc.overrides.task)
+    if hc.mode == RunMode.MULTIRUN:  # a failed job is recorded in its dir and the sweep goes on
+        result = run_isolated(
+            lambda: evaluate_into(cfg, out_dir, overrides), out_dir, overrides, EVAL_ARTEFACTS
+        )
+        if result is None:
+            return
+        text = result
+    else:
+        with handle_errors("eval.py"):
+            text = evaluate_into(cfg, out_dir, overrides)
     print(text)
     print(f"outputs: {out_dir}")
 

@@ -14,7 +14,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig, open_dict
 
-from quadrl.cli import handle_errors
+from quadrl.cli import handle_errors, hydra_errors
 from quadrl.config import register_configs
 from quadrl.training.sweep import run_job
 
@@ -22,6 +22,7 @@ register_configs()
 log = logging.getLogger("quadrl")
 
 
+@hydra_errors("train.py")
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 def main(cfg: DictConfig) -> None:
     hc = HydraConfig.get()

@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING, Any
 
 from quadrl.config import ConfigError, EnvConfig
 from quadrl.controllers.laws import get_preset
+from quadrl.errors import CheckpointError
 from quadrl.evaluation.config import DTYPES, EvalAppConfig
 from quadrl.evaluation.controllers import (
     EvalController,
@@ -61,6 +62,8 @@ def build_controller(
     assert cfg.checkpoint is not None
     try:
         loaded = load_policy(cfg.checkpoint, cfg.device)
+    except CheckpointError:
+        raise  # missing, truncated or mismatched: its own exit status (4)
     except (ValueError, FileNotFoundError, RuntimeError, KeyError) as err:
         raise ConfigError(f"checkpoint={cfg.checkpoint!r} could not be loaded: {err}") from None
     env_cfg = loaded.config.env if cfg.env_from_checkpoint else cfg.env

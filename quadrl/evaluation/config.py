@@ -209,7 +209,12 @@ def _check_gains(cfg: ControllerConfig) -> None:
 
 
 def validate(cfg: EvalAppConfig) -> None:
-    """Every check that does not need the checkpoint's content; raises ConfigError."""
+    """Every check that does not need the checkpoint's content.
+
+    Raises:
+        ConfigError: a bad value.
+        CheckpointNotFoundError: ``checkpoint=`` names no checkpoint.
+    """
     from quadrl.training.checkpoint import resolve_checkpoint
 
     name = cfg.controller.name
@@ -222,10 +227,7 @@ def validate(cfg: EvalAppConfig) -> None:
                 "checkpoint.pt or a training run dir), or evaluate a baseline with "
                 "controller=pd sas=param_iii or controller=pid"
             )
-        try:
-            resolve_checkpoint(cfg.checkpoint)
-        except FileNotFoundError as err:
-            raise ConfigError(str(err)) from None
+        resolve_checkpoint(cfg.checkpoint)  # CheckpointNotFoundError: exit status 4
     elif cfg.checkpoint is not None:
         raise ConfigError(
             f"checkpoint={cfg.checkpoint!r} was given with controller={name}: a checkpoint is "

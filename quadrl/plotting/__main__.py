@@ -15,13 +15,31 @@ training paths are run dirs or sweep dirs, grouped by the variant in their ``con
 from __future__ import annotations
 
 import argparse
+import errno
 import sys
+import tempfile
 import zipfile
 from pathlib import Path
 
 from quadrl import plotting
 from quadrl.cli import one_line
 from quadrl.errors import IO_EXIT_CODE, DataError
+
+
+def check_writable(out: Path) -> None:
+    """Raise ``OSError`` now if the figure ``out`` could not be written, before any input is
+    read or drawn: probes the nearest existing parent dir with a temporary file (``save``
+    creates the missing ones)."""
+    probe = out.parent.absolute()
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    if not probe.is_dir():
+        raise NotADirectoryError(errno.ENOTDIR, "cannot write the figure under a file", str(probe))
+    try:
+        with tempfile.TemporaryFile(dir=probe):
+            pass
+    except OSError as err:
+        raise OSError(err.errno, f"cannot write the figure ({err.strerror})", str(out)) from None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -67,6 +85,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.out.is_dir() or not args.out.suffix:
         args.out = args.out / f"{args.kind}.png"  # -o DIR: a file in it, not DIR.png
+    try:
+        check_writable(args.out)
+    except OSError as err:
+        print(f"error: {one_line(err)}", file=sys.stderr)
+        return IO_EXIT_CODE
     try:
         if args.kind == "responses":
             inset = {"auto": None, "on": True, "off": False}[args.inset]

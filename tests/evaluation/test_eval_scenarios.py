@@ -162,7 +162,6 @@ def test_overrides_in_degrees_and_metres():
     ("overrides", "match"),
     [
         (["scenario=tracking"], "needs a trained policy: pass checkpoint=PATH"),
-        (["checkpoint=/no/such/checkpoint.pt"], "checkpoint not found"),
         (["controller=pd", "checkpoint=/tmp"], "was given with controller=pd"),
         (["controller=pd", "sas=none"], "controller=pd needs PD gains"),
         (["controller=pd", "scenario.initial_attitude_deg=[[1,2]]"], "initial_attitude_deg"),
@@ -175,6 +174,13 @@ def test_overrides_in_degrees_and_metres():
 def test_bad_eval_configs_raise_before_work(overrides, match):
     with pytest.raises(ConfigError, match=match):
         to_eval_config(_compose(overrides))
+
+
+def test_a_missing_checkpoint_is_a_checkpoint_error_before_work():
+    from quadrl.errors import CheckpointNotFoundError
+
+    with pytest.raises(CheckpointNotFoundError, match="checkpoint not found"):  # exit status 4
+        to_eval_config(_compose(["checkpoint=/no/such/checkpoint.pt"]))
 
 
 def test_struct_mode_rejects_typos():

@@ -44,13 +44,14 @@ def test_pd_tracking_end_to_end(tmp_path):
 
 
 def test_bad_input_exits_nonzero_without_traceback(tmp_path):
-    for args, expected in [
-        (["controller=pd", "scenario.initial_attitude_deg=[[1,2]]"], "initial_attitude_deg"),
-        (["checkpoint=/no/such/run"], "checkpoint not found"),
-        (["controller=pd", "scenario=nope"], "scenario/nope"),
+    for args, expected, code in [
+        (["controller=pd", "scenario.initial_attitude_deg=[[1,2]]"], "initial_attitude_deg", 2),
+        (["checkpoint=/no/such/run"], "checkpoint not found", 4),
+        (["controller=pd", "scenario=nope"], "scenario=nope is invalid", 2),  # Hydra's error
     ]:
         res = _run(args, tmp_path / "bad")
-        assert res.returncode != 0, args
+        assert res.returncode == code, (args, res.stderr)
         assert "Traceback" not in res.stderr + res.stdout, args
         assert expected in res.stderr, (args, res.stderr)
+        assert len(res.stderr.strip().splitlines()) == 1, (args, res.stderr)
     assert not (tmp_path / "bad" / "summary.json").exists()

@@ -95,11 +95,11 @@ def test_missing_resume_checkpoint_is_reported(compose_cfg, tmp_path):
 @pytest.mark.parametrize(
     ("override", "needle", "code"),
     [
-        ("algo=nope", "algo", 1),  # Hydra's own composition error
+        ("algo=nope", "algo=nope is invalid", 2),  # Hydra's composition error, one line
         ("optim.lr=-1", "optim.lr", 2),
-        ("collector.total_frames=abc", "total_frames", 1),  # Hydra: not an int
-        ("not_a_key=1", "not_a_key", 1),
-        ("optim.lrr=0.1", "lrr", 1),
+        ("collector.total_frames=abc", "collector.total_frames=abc", 2),  # Hydra: not an int
+        ("not_a_key=1", "not_a_key is not a config key", 2),
+        ("optim.lrr=0.1", "did you mean optim.lr", 2),
         ("+reward.alpha=2.0", "did you mean env.alpha", 2),  # Hydra's own hint for a bad key
         ("env.params.dt=-1", "env.params.dt", 2),
     ],
@@ -120,5 +120,4 @@ def test_bad_overrides_exit_nonzero_without_traceback_or_dir(override, needle, c
     assert "Traceback" not in out
     assert needle in out
     assert not run_dir.exists(), "a command that failed validation left its run dir"
-    if code == 2:  # ours: exactly one line
-        assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr  # exactly one line
