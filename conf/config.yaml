@@ -30,5 +30,6 @@ hydra:
   callbacks:
     run_dir_probe:
       _target_: quadrl.rundir.RunDirProbe
-    sweep_summary:
-      _target_: quadrl.training.sweep.SweepSummary
+    sweep_summary:          # summary.csv / summary.md in the sweep dir; exit status = failed jobs
+      _target_: quadrl.sweeps.SweepSummary
+      columns: [variant, seed, frames, final_return_mean, final_crash_fraction, wall_time_s]

@@ -32,3 +32,6 @@ hydra:
   callbacks:
     run_dir_probe:
       _target_: quadrl.rundir.RunDirProbe
+    sweep_summary:          # summary.csv / summary.md in the sweep dir; exit status = failed jobs
+      _target_: quadrl.sweeps.SweepSummary
+      columns: [scenario, controller, runs, left_envelope, steady_state_mae_deg]

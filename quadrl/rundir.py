@@ -14,14 +14,17 @@ import fcntl
 import json
 import logging
 import os
+import time
 from pathlib import Path
 from typing import Any
 
 from hydra.experimental.callback import Callback
 
-from quadrl.errors import RunDirError
+from quadrl.errors import DivergenceError, RunDirError
 
 LOCK_NAME = ".lock"
+STATUS_NAME = "status.json"
+FAILED_NAME = "FAILED"
 STRAY_PATTERNS = ("checkpoint.pt.*.tmp", "*.json.tmp", "logs/**/*.csv.tmp")
 """Temporary files a killed writer leaves behind (atomic writes rename them on success)."""
 
@@ -53,8 +56,13 @@ class RunDir:
             RunDirError: another process holds the dir.
             OSError: the dir cannot be created or written.
         """
-        self.path.mkdir(parents=True, exist_ok=True)
-        fd = os.open(self.path / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            self.path.mkdir(parents=True, exist_ok=True)
+            fd = os.open(self.path / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as err:  # name the dir, not the lock file inside it
+            raise OSError(
+                err.errno, f"cannot write the run dir ({err.strerror})", str(self.path)
+            ) from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -112,6 +120,26 @@ class RunDir:
         self.release()
 
 
+def write_status(rd: RunDir, status: str, **fields: Any) -> None:
+    """``status.json`` in a held dir: ``running``, ``finished``, ``failed`` or ``diverged``,
+    with details (what a sweep summary reads, :mod:`quadrl.sweeps`)."""
+    rd.write_json(
+        STATUS_NAME, {"status": status, "pid": os.getpid(), "time": time.time(), **fields}
+    )
+
+
+def record_failure(
+    rd: RunDir, err: BaseException, overrides: list[str] | None, **fields: Any
+) -> None:
+    """``FAILED`` (the one-line reason) and ``status.json`` in a held dir."""
+    from quadrl.cli import one_line
+
+    status = "diverged" if isinstance(err, DivergenceError) else "failed"
+    reason = one_line(err)
+    (rd.path / FAILED_NAME).write_text(reason + "\n")
+    write_status(rd, status, reason=reason, overrides=list(overrides or []), **fields)
+
+
 def remove_if_empty(path: str | Path, root: str | Path | None = None) -> None:
     """Remove ``path`` if it is an empty dir, then each empty parent inside ``root``
     (default: the working dir), so that a command that failed leaves no stray dirs
@@ -140,6 +168,9 @@ class RunDirProbe(Callback):
     def on_run_start(self, config: Any, **kwargs: Any) -> None:
         from omegaconf import OmegaConf
 
-        path = Path(str(OmegaConf.select(config, "hydra.run.dir"))).resolve()
+        try:
+            path = Path(str(OmegaConf.select(config, "hydra.run.dir"))).resolve()
+        except Exception:  # an unresolvable dir: Hydra reports it right after this
+            return
         if path.exists():
             PREEXISTING.add(path)

@@ -18,11 +18,25 @@ from omegaconf import DictConfig, OmegaConf
 from quadrl.config import flat_value
 from quadrl.errors import ConfigError, RunDirError
 from quadrl.evaluation.config import EvalAppConfig, to_eval_config
-from quadrl.rundir import RunDir, remove_if_empty
+from quadrl.rundir import (
+    FAILED_NAME,
+    STATUS_NAME,
+    RunDir,
+    record_failure,
+    remove_if_empty,
+    write_status,
+)
 
 log = logging.getLogger(__name__)
 
-EVAL_ARTEFACTS = ("summary.json", "metrics.csv", "trajectories.npz", "config.yaml")
+EVAL_ARTEFACTS = (
+    "summary.json",
+    "metrics.csv",
+    "trajectories.npz",
+    "config.yaml",
+    STATUS_NAME,
+    FAILED_NAME,
+)
 """What an evaluation writes; any of them means the dir holds an evaluation."""
 
 
@@ -65,6 +79,7 @@ def evaluate_into(cfg: DictConfig, out_dir: str | Path, overrides: list[str]) ->
 
     out_dir = Path(out_dir)
     rd = RunDir(out_dir, EVAL_ARTEFACTS)
+    ours = False  # the dir was taken empty: a failure from here on is recorded in it
     try:
         app = to_eval_config(cfg)
         env_overrides = explicit_env_overrides(cfg, app, overrides)
@@ -76,6 +91,7 @@ def evaluate_into(cfg: DictConfig, out_dir: str | Path, overrides: list[str]) ->
                 f"{out_dir} already holds an evaluation ({', '.join(existing)}): choose "
                 "another hydra.run.dir"
             )
+        ours = True
         rd.attach_log("eval.log")
         result = evaluate(
             controller, app.scenario, env_cfg, app.device, app.metrics.options(), DTYPES[app.dtype]
@@ -83,7 +99,10 @@ def evaluate_into(cfg: DictConfig, out_dir: str | Path, overrides: list[str]) ->
         paths = write_outputs(result, out_dir, plot=app.plot)
         _record_overrides(paths["summary"], overrides, env_overrides)
         (out_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
-    except BaseException:
+        write_status(rd, "finished", overrides=list(overrides), **_status_fields(result))
+    except BaseException as err:
+        if ours and _written(out_dir):  # partial outputs: FAILED says why they are partial
+            record_failure(rd, err, overrides)
         rd.release()
         _discard_unused(out_dir)
         raise
@@ -101,6 +120,28 @@ def _record_overrides(summary: Path, overrides: list[str], env_overrides: dict[s
     data["overrides"] = list(overrides)
     data["env_overrides"] = env_overrides
     write_json(summary, data)
+
+
+def _status_fields(result: Any) -> dict[str, Any]:
+    """What a sweep summary shows of a finished evaluation (``status.json``)."""
+    import numpy as np
+
+    mae = np.asarray(result.metrics["steady_state_mae_deg"], dtype=float)
+    finite = mae[np.isfinite(mae)]
+    return {
+        "scenario": result.scenario_name,
+        "controller": result.controller,
+        "runs": int(result.trajectories.num_runs),
+        "left_envelope": int(np.sum(result.trajectories.left_envelope)),
+        "steady_state_mae_deg": float(finite.mean()) if finite.size else None,
+    }
+
+
+def _written(out_dir: Path) -> bool:
+    try:
+        return any(p.name != ".lock" for p in out_dir.iterdir())
+    except OSError:
+        return False
 
 
 def _discard_unused(out_dir: Path) -> None:

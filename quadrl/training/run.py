@@ -13,7 +13,6 @@ import logging
 import math
 import os
 import shutil
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -23,8 +22,15 @@ from omegaconf import DictConfig, OmegaConf
 
 from quadrl.cli import one_line
 from quadrl.config import TrainConfig, flat_value, over_schema, to_train_config
-from quadrl.errors import ConfigError, DivergenceError, RunDirError
-from quadrl.rundir import RunDir, remove_if_empty
+from quadrl.errors import ConfigError, RunDirError
+from quadrl.rundir import (
+    FAILED_NAME,
+    STATUS_NAME,
+    RunDir,
+    record_failure,
+    remove_if_empty,
+    write_status,
+)
 from quadrl.training.checkpoint import (
     CHECKPOINT_NAME,
     load_checkpoint,
@@ -62,8 +68,6 @@ RUN_ARTEFACTS = (
 )
 """What a training run writes; any of them in a dir means the dir holds a run."""
 
-STATUS_NAME = "status.json"
-FAILED_NAME = "FAILED"
 VERSIONS_DIR = "versions"
 FINISHED_OUTPUTS = ("train_summary.json", "eval.json", "eval", "attitude_response.png")
 """Outputs of a finished run that an extension of its budget would replace."""
@@ -209,23 +213,6 @@ def prepare(
         raise ConfigError("resume=auto needs the run dir it continues")
     p = plan(cfg, run_dir or Path.cwd(), overrides)
     return p.typed, p.container, (p.run_dir if p.mode != "fresh" else None)
-
-
-def write_status(rd: RunDir, status: str, **fields: Any) -> None:
-    """``status.json``: ``running``, ``finished``, ``failed`` or ``diverged``, with details."""
-    rd.write_json(
-        STATUS_NAME, {"status": status, "pid": os.getpid(), "time": time.time(), **fields}
-    )
-
-
-def record_failure(
-    rd: RunDir, err: BaseException, overrides: list[str] | None, **fields: Any
-) -> None:
-    """``FAILED`` (the one-line reason) and ``status.json`` in a held run dir."""
-    status = "diverged" if isinstance(err, DivergenceError) else "failed"
-    reason = one_line(err)
-    (rd.path / FAILED_NAME).write_text(reason + "\n")
-    write_status(rd, status, reason=reason, overrides=list(overrides or []), **fields)
 
 
 def _archive_finished(run_dir: Path, iteration: int) -> Path:
