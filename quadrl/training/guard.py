@@ -33,20 +33,26 @@ def check_finite(
         checkpoint: where the last good checkpoint lives.
         saved_iteration: that checkpoint's iteration, None if none was written yet.
     """
-    bad = [k for k, v in stats.items() if isinstance(v, float) and not math.isfinite(v)]
-    bad += [
-        f"parameter {name}"
-        for name, p in module.named_parameters()
-        if not bool(torch.isfinite(p).all())
-    ][:3]
-    if not bad:
+    stats_bad = [k for k, v in stats.items() if isinstance(v, float) and not math.isfinite(v)]
+    stats_bad.sort(key=lambda k: (not k.startswith("loss_"), k != "grad_norm"))  # causes first
+    params_bad = [
+        name for name, p in module.named_parameters() if not bool(torch.isfinite(p).all())
+    ]
+    if not stats_bad and not params_bad:
         return
+    parts = []
+    if stats_bad:  # a NaN loss makes every later term NaN too: the first few say enough
+        more = f" and {len(stats_bad) - 4} more" if len(stats_bad) > 4 else ""
+        parts.append(", ".join(stats_bad[:4]) + more)
+    if params_bad:
+        more = ", ..." if len(params_bad) > 2 else ""
+        parts.append(f"{len(params_bad)} parameter tensor(s) ({', '.join(params_bad[:2])}{more})")
     kept = (
         f"the last good checkpoint (iteration {saved_iteration}) is kept unchanged at {checkpoint}"
         if saved_iteration is not None
         else "no checkpoint had been written yet"
     )
     raise DivergenceError(
-        f"training diverged at iteration {iteration}: non-finite {', '.join(bad[:6])}; {kept}. "
+        f"training diverged at iteration {iteration}: non-finite {'; '.join(parts)}; {kept}. "
         "Lower optim.lr or optim.max_grad_norm and start a new run"
     )

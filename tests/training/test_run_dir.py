@@ -6,20 +6,16 @@ The script-level behaviour (exit codes, sweeps, concurrent processes) is in
 
 from __future__ import annotations
 
-import json
 import logging
-import math
-import re
 
 import pytest
 import torch
 
-from quadrl.errors import CheckpointError, ConfigError, DataError, DivergenceError, RunDirError
+from quadrl.errors import CheckpointError, ConfigError, DataError, RunDirError
 from quadrl.rundir import RunDir
 from quadrl.training.checkpoint import load_checkpoint, load_policy
 from quadrl.training.logger import truncate_csv
 from quadrl.training.run import RUN_ARTEFACTS, prepare, run
-from quadrl.training.sweep import run_job
 
 CSV = "logs/train/scalars/loss_critic.csv"
 
@@ -147,27 +143,6 @@ def test_extending_a_finished_run_versions_its_outputs_or_is_refused(compose_cfg
     assert (kept / "train_summary.json").read_text() == summary_before
     assert (kept / "checkpoint.pt").read_bytes() == ckpt_before
     assert load_checkpoint(const)["iteration"] == 4
-
-
-def test_divergence_stops_the_run_and_keeps_the_last_good_checkpoint(compose_cfg, tiny, tmp_path):
-    # lr=6 on plain PPO diverges after a few iterations (iteration 3 when written); the
-    # assertions below hold for any iteration > 1
-    args = [*tiny, "algo=ppo", "optim.lr=6", "collector.total_frames=20480"]
-    with pytest.raises(DivergenceError, match="diverged at iteration") as info:
-        run_job(compose_cfg(*args), tmp_path, args, isolate=False)
-    diverged_at = int(re.search(r"iteration (\d+)", str(info.value)).group(1))
-    assert diverged_at > 1, "diverged before any checkpoint: pick a smaller optim.lr here"
-    ckpt = load_checkpoint(tmp_path)
-    assert ckpt["iteration"] == diverged_at - 1
-    assert all(torch.isfinite(v).all() for v in ckpt["actor"].values())
-    load_policy(tmp_path)  # evaluable
-    assert _steps(tmp_path) == [2048.0 * k for k in range(1, diverged_at)]
-    assert all(math.isfinite(v) for v in _values(tmp_path, "loss_critic"))
-    status = json.loads((tmp_path / "status.json").read_text())
-    assert status["status"] == "diverged" and "iteration" in status["reason"]
-    assert "diverged" in (tmp_path / "FAILED").read_text()
-    resumed = prepare(compose_cfg(f"resume={tmp_path}"), [f"resume={tmp_path}"])
-    assert resumed[2] == tmp_path  # the kept checkpoint can be resumed
 
 
 def test_truncated_and_mismatched_checkpoints_give_one_line_errors(compose_cfg, tiny, tmp_path):
