@@ -14,7 +14,6 @@ import numpy as np
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
-from quadrl.config import load_train_config
 from quadrl.plotting._common import colour_map, new_figure, save
 
 logger = logging.getLogger(__name__)
@@ -143,6 +142,10 @@ def group_runs_by_variant(paths: Sequence[str | Path]) -> dict[str, list[Path]]:
     ``config.yaml`` are taken). The variant is read from ``config.yaml``
     (:attr:`quadrl.config.TrainConfig.variant`).
     """
+    # imported here, not at module level: the config schema imports torch (through the
+    # airframe defaults of quadrl.dynamics) and the plotting modules stay torch-free
+    from quadrl.config import load_train_config
+
     out: dict[str, list[Path]] = {}
     for p in map(Path, paths):
         runs = (
