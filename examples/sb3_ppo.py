@@ -8,7 +8,7 @@ torch batch, ``SAME_STEP`` autoreset (what SB3 expects), actions rescaled to [-1
 (SB3 clips its Gaussian samples to the action space), through
 ``quadrl.gym.sb3.sb3_vec_env``. Hyperparameters are the
 benchmark's tuned SB3 set (``docs/benchmarks.md``). Training stops when the deterministic
-policy passes the threshold of ``scripts/bench_train.py`` (tracking test steady-state MAE
+policy passes the threshold of ``benchmarks/threshold.py`` (tracking test steady-state MAE
 < 1 deg on every axis and all 20 seeded random starts settled), checked every
 ``--every`` updates; the threshold is imported from there, not restated.
 """
@@ -29,8 +29,9 @@ from stable_baselines3.common.callbacks import BaseCallback
 from quadrl.config import register_configs
 from quadrl.gym.sb3 import sb3_vec_env
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
-from bench_train import Evaluator, base_pass, compose_cfg, describe  # noqa: E402
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repo root: benchmarks/
+from benchmarks.runs import compose_cfg  # noqa: E402
+from benchmarks.threshold import Evaluator, base_pass, describe  # noqa: E402
 
 NUM_ENVS, N_STEPS = 1024, 16  # 16 384 frames per update
 LR, SCHEDULE = 1e-3, 6_000_000  # linear decay over the benchmark's schedule

@@ -2,7 +2,7 @@
 behind docs/architecture.md ("Training loop: quadrl's loop vs TorchRL's trainer").
 
 1. Frames and wall-clock to scripts/bench_train.py's threshold, same seeds and settings
-   (``algo=ppo_dwc``, conf defaults, learning-rate decay over bench_train's schedule),
+   (``algo=ppo_dwc``, conf defaults, learning-rate decay over the benchmark's schedule),
    evaluation every iteration excluded from the wall-clock; runs interleaved.
 2. Steady-state frames/s over ``--iters`` iterations without evaluation, interleaved
    repeats; the load average is recorded next to every run.
@@ -33,11 +33,11 @@ from typing import Any
 
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import bench_train  # noqa: E402  (scripts/ sibling: threshold, evaluator, config composition)
-
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repo root: benchmarks/
+from benchmarks import runs, threshold  # noqa: E402  (threshold, evaluator, config composition)
 from quadrl.config import register_configs  # noqa: E402
 from quadrl.integrations.torchrl_trainer import make_ppo_trainer  # noqa: E402
+from quadrl.results.machine import load_average  # noqa: E402
 from quadrl.training import loop  # noqa: E402
 from quadrl.training.checkpoint import CHECKPOINT_NAME  # noqa: E402
 
@@ -55,17 +55,15 @@ RESUME_SETTINGS = [
 
 
 def load() -> str:
-    return "/".join(f"{x:.1f}" for x in os.getloadavg())
+    return load_average()
 
 
 # ---------------------------------------------------------------- threshold
 def threshold_run(path: str, seed: int, cap: int) -> dict[str, Any]:
-    cfg, container = bench_train.compose_cfg(
-        [ALGO, f"seed={seed}", f"collector.total_frames={bench_train.SCHEDULE}"]
+    cfg, container = runs.compose_cfg(
+        [ALGO, f"seed={seed}", f"collector.total_frames={runs.SCHEDULE}"]
     )
-    watch = bench_train.Watch(
-        bench_train.Evaluator(cfg), bench_train.base_pass, 1, cap, bench_train.quadrl_policy
-    )
+    watch = runs.Watch(threshold.Evaluator(cfg), threshold.base_pass, 1, cap, runs.quadrl_policy)
     before = load()
     with tempfile.TemporaryDirectory() as run_dir:
         watch.t0 = time.perf_counter()
@@ -88,7 +86,7 @@ def threshold_run(path: str, seed: int, cap: int) -> dict[str, Any]:
 
 # ---------------------------------------------------------------- throughput
 def throughput_run(path: str, iters: int, warmup: int = 2) -> dict[str, Any]:
-    cfg, container = bench_train.compose_cfg([ALGO, "collector.total_frames=100000000"])
+    cfg, container = runs.compose_cfg([ALGO, "collector.total_frames=100000000"])
     marks: list[float] = []
     cpu: list[float] = []  # process CPU time: far less sensitive to other processes' load
     before = load()
@@ -126,7 +124,7 @@ def throughput_run(path: str, iters: int, warmup: int = 2) -> dict[str, Any]:
 def child(path: str, run_dir: str, resume: bool, exact: bool, out: str) -> None:
     """Train (or resume) RESUME_SETTINGS into ``run_dir``; save the final loss state."""
     torch.set_num_threads(1)
-    cfg, container = bench_train.compose_cfg(RESUME_SETTINGS)
+    cfg, container = runs.compose_cfg(RESUME_SETTINGS)
     if path == "loop":
         if resume:
             cfg.resume = str(Path(run_dir) / CHECKPOINT_NAME)
@@ -199,7 +197,7 @@ def _size(run_dir: Path, path: str) -> float:
 
 # ---------------------------------------------------------------- logs
 def logged_keys() -> dict[str, list[str]]:
-    cfg, container = bench_train.compose_cfg([ALGO, "collector.total_frames=65536"])
+    cfg, container = runs.compose_cfg([ALGO, "collector.total_frames=65536"])
     with tempfile.TemporaryDirectory() as run_dir:
         result = loop.train(cfg, run_dir, container)
     trainer = make_ppo_trainer(cfg)

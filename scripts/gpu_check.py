@@ -5,10 +5,12 @@ On a machine with a CUDA device (``--device cuda``, the default) it runs, within
 
 1. the ``gpu``-marked tests (``pytest -m gpu``): CUDA training/evaluation and the absence
    of host syncs in the per-step path;
-2. ``scripts/bench_env.py`` at 4096-262144 envs on the device (raw dynamics, SAS env through
-   ``TransformedEnv`` and fused, the Collector, the plain-torch loop);
+2. ``scripts/bench_env.py`` (:mod:`benchmarks.env`) at 4096-262144 envs on the device (raw
+   dynamics, SAS env through ``TransformedEnv`` and fused, the Collector, the plain-torch
+   loop);
 3. ``ppo`` and ``ppo_dwc_pd`` trained on the device to the threshold of
-   ``scripts/bench_train.py`` (one seed each by default, capped);
+   ``scripts/bench_train.py`` (:mod:`benchmarks.threshold`; one seed each by default,
+   capped);
 
 and writes the results between its markers in ``docs/benchmarks.md``. With ``--device cpu``
 the same steps run at small sizes (the test suite runs it so: it is not dead code); the
@@ -33,6 +35,13 @@ import torch
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = ROOT / "scripts"
+sys.path.insert(0, str(ROOT))  # benchmarks/
+
+from benchmarks import runs, threshold  # noqa: E402
+from benchmarks.doc import write_section  # noqa: E402
+from quadrl.config import register_configs  # noqa: E402
+from quadrl.results.machine import load_average  # noqa: E402
+
 SECTION = "## GPU check"
 GPU_SIZES = (4096, 16384, 65536, 262144)
 
@@ -83,22 +92,11 @@ def run_env_bench(device: str, sizes: list[int], repeats: int, scale: float, tim
 def run_threshold(
     device: str, variant: str, seed: int, cap: int, extra: list[str], every: int
 ) -> dict:
-    sys.path.insert(0, str(SCRIPTS))
-    import bench_train as bt
-
-    from quadrl.config import register_configs
-
     register_configs()
-    cfg0, _ = bt.compose_cfg([f"algo={variant}", f"device={device}", *extra])
-    if variant.endswith("_pd"):
-        pd = bt.pd_reference(cfg0)
-
-        def passes(m):
-            return bt.base_pass(m) and m["track_iae"] < pd["track_iae"]
-    else:
-        passes = bt.base_pass
+    cfg0, _ = runs.compose_cfg([f"algo={variant}", f"device={device}", *extra])
+    pd = threshold.pd_reference(cfg0) if variant.endswith("_pd") else {}
     ov = [f"algo={variant}", f"device={device}", "torch_threads=1", *extra]
-    return bt.run_quadrl(ov, seed, cap=cap, every=every, passes=passes)
+    return runs.run_quadrl(ov, seed, cap=cap, every=every, passes=threshold.passes_for(variant, pd))
 
 
 def main() -> None:
@@ -132,7 +130,7 @@ def main() -> None:
     name = torch.cuda.get_device_name(device) if on_gpu else "CPU (no CUDA: gpu tests skip)"
     lines.append(
         f"Device: {args.device} ({name}); torch {torch.__version__}; load average "
-        f"at start {' '.join(f'{x:.1f}' for x in os.getloadavg())}."
+        f"at start {load_average()}."
     )
     if args.no_tests:
         lines.append("gpu-marked tests: not run (--no-tests).")
@@ -185,9 +183,6 @@ def main() -> None:
     print()
     print(block)
     if write:
-        sys.path.insert(0, str(SCRIPTS))
-        from _benchdoc import write_section
-
         write_section(write, block, SECTION, "gpu_check.py")
 
 

@@ -1,15 +1,18 @@
 """Tune the default PID gains on the nominal airframe and report them (docs/pid_tuning.md).
 
-One batched rollout holds every candidate of a grid (roll and pitch share gains: the
-airframe is symmetric) times every case. The objective is the IAE summed over the
-nominal cases (start attitude x with / without a rotor trim error). A candidate is feasible
+Every candidate of a grid (roll and pitch share gains: the airframe is symmetric) times
+every case is one run of a scenario, flown in batches by quadrl's evaluation
+(:func:`quadrl.evaluation.rollout.evaluate`, float64, no resets) and scored by
+:mod:`quadrl.results.metrics`, as every other evaluation is. The objective is the IAE
+(trapezoid rule) summed over the nominal cases (start attitude x with / without a rotor
+trim error). A candidate is feasible
 when no case leaves the envelope and every case ends settled (last 2 s of 10 s inside
 the 1 deg band with rates below 2 deg/s), including two gain-margin cases with the control
 effectiveness halved and doubled. The IAE surface is flat near its minimum, so among the
 feasible candidates within 3 % of the best the one with the slowest integrators wins.
 The winner is then evaluated on the nominal airframe and across arm lengths 0.1..1.2 m.
 
-    PYTHONPATH=. python scripts/tune_pid.py     # about 10-20 s on one CPU core
+    PYTHONPATH=. python scripts/tune_pid.py     # about a minute on one CPU core
 """
 
 from __future__ import annotations
@@ -17,21 +20,31 @@ from __future__ import annotations
 import argparse
 import itertools
 import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import Any
 
+import numpy as np
 import torch
 from tensordict import TensorDictBase
-from torchrl.envs import TransformedEnv
+from tensordict.nn import TensorDictModuleBase
+from torchrl.envs import EnvBase, TransformedEnv
 from torchrl.envs.transforms import Transform
 
-from quadrl import keys
+from quadrl.config import EnvConfig
 from quadrl.controllers import DEFAULT_PID_GAINS, PDController, PIDController, PIDGains
-from quadrl.dynamics import QuadrotorParams
 from quadrl.envs.attitude import QuadrotorAttitudeEnv
+from quadrl.evaluation.results import MetricOptions
+from quadrl.evaluation.rollout import evaluate
+from quadrl.evaluation.scenarios import ScenarioConfig, ScenarioParams
+from quadrl.results import metrics
+from quadrl.training.factory import make_base_env
 
 DURATION_S = 10.0
 TAIL_S = 2.0  # steady-state window at the end of every run
 BAND_DEG, RATE_BAND_DEG_S = 1.0, 2.0  # "settled" in the tail window
 TOLERANCE = 0.03  # relative IAE tolerance of the tie-break
+OPTIONS = MetricOptions(band_deg=BAND_DEG, settling_hold_s=0.0, steady_state_window_s=TAIL_S)
 STARTS_DEG = [
     (-30.0, -20.0, -10.0),
     (-15.0, -10.0, -10.0),
@@ -60,53 +73,75 @@ class RotorTrim(Transform):
         return tensordict
 
 
-def make_env(starts: torch.Tensor, trims: torch.Tensor, params: QuadrotorParams) -> TransformedEnv:
-    env = QuadrotorAttitudeEnv(
-        starts.shape[0],
+@dataclass
+class Trimmed:
+    """An evaluation controller (:class:`~quadrl.evaluation.controllers.EvalController`):
+    a control law on the bare env, with a constant rotor trim per run.
+
+    Args:
+        make_law: builds the law from the bare env (its lift, dt, device).
+        trims: ``(R, 4)`` throttle offsets, one row per run of the scenario.
+        label: name in the printout.
+    """
+
+    make_law: Callable[[QuadrotorAttitudeEnv], TensorDictModuleBase]
+    trims: torch.Tensor
+    label: str
+
+    def make_env(
+        self, env_cfg: EnvConfig, num_envs: int, device: str | torch.device, **kwargs: Any
+    ) -> EnvBase:
+        env = make_base_env(env_cfg, device, num_envs=num_envs, validate_actions=False, **kwargs)
+        return TransformedEnv(env, RotorTrim(self.trims.to(env.device, env.state_dtype)))
+
+    def make_policy(self, env: EnvBase) -> TensorDictModuleBase:
+        return self.make_law(env.base_env).to(env.device)  # type: ignore[attr-defined]
+
+
+def pid_law(gains: PIDGains | list[PIDGains]) -> Callable[[QuadrotorAttitudeEnv], PIDController]:
+    return lambda base: PIDController(gains, total_lift=base.total_lift, dt=base.params.dt)
+
+
+def pd_law(base: QuadrotorAttitudeEnv) -> PDController:
+    return PDController("param_iii", total_lift=base.total_lift)
+
+
+def scenario(
+    starts: list[tuple[float, ...]], arms: list[float], yaw_coeffs: list[float] | None = None
+) -> ScenarioConfig:
+    """Run ``i``: start ``starts[i]``, arm length ``arms[i]`` (and yaw coefficient), 10 s."""
+    params = ScenarioParams(yaw_coeff=yaw_coeffs)
+    return ScenarioConfig(
+        name="pid_tuning",
+        initial_attitude_deg=[list(s) for s in starts],
+        arm_length=arms,
         params=params,
-        episode_length_s=DURATION_S,
-        initial_attitude_deg=starts,
-        validate_actions=False,
-        seed=0,
+        combine="zip",
+        duration_s=DURATION_S,
     )
-    return TransformedEnv(env, RotorTrim(trims))
 
 
-def scaled(scale: torch.Tensor) -> QuadrotorParams:
-    """Nominal airframe with the roll, pitch and yaw control effectiveness times ``scale``."""
-    p = QuadrotorParams()
-    return p.replace(arm_length=p.arm_length * scale, yaw_coeff=p.yaw_coeff * scale)
-
-
-@torch.no_grad()
-def run(env: TransformedEnv, policy: torch.nn.Module) -> dict[str, torch.Tensor]:
-    """Roll out ``DURATION_S``; per-env metrics, errors in deg (IAE in deg s)."""
-    dt = env.base_env.params.dt
-    steps, tail = round(DURATION_S / dt), round(TAIL_S / dt)
-    n = env.batch_size[0]
-    iae, ss = torch.zeros(n, 3), torch.zeros(n, 3)
-    peak, rate_peak, last_out = torch.zeros(n), torch.zeros(n), torch.zeros(n)
-    exited = torch.zeros(n, dtype=torch.bool)
-    td = env.reset()
-    for k in range(1, steps + 1):
-        td, nxt = env.step_and_maybe_reset(policy(td))
-        err = (td["next", keys.ATTITUDE] - td["next", keys.DESIRED_ATTITUDE]).rad2deg().abs()
-        exited |= td["next", "terminated"].squeeze(-1)
-        iae += err * dt
-        last_out = torch.where(err.amax(-1) > BAND_DEG, float(k), last_out)
-        if k > steps - tail:
-            ss += err / tail
-            peak = torch.maximum(peak, err.amax(-1))
-            rate_peak = torch.maximum(rate_peak, td["next", keys.RATES].rad2deg().abs().amax(-1))
-        td = nxt
-    settled = ~exited & (peak < BAND_DEG) & (rate_peak < RATE_BAND_DEG_S)
+def run(
+    controller: Trimmed, sc: ScenarioConfig, env_cfg: EnvConfig | None = None
+) -> dict[str, np.ndarray]:
+    """Fly ``sc`` with quadrl's evaluation; per-run scores from :mod:`quadrl.results`
+    (errors in deg, IAE in deg s by the trapezoid rule; NaN for a run that left the
+    envelope)."""
+    res = evaluate(controller, sc, env_cfg or EnvConfig(), options=OPTIONS)
+    t, m = res.trajectories, res.metrics
+    tail = metrics.final_window(t.time.size, t.dt, TAIL_S)  # the last 2 s
+    err = metrics.mask_after_exit(t.error_deg, t.alive)
+    rate_peak = metrics.peak_rate(t.rates_deg[:, tail], t.alive[:, tail]).max(axis=1)
+    with np.errstate(invalid="ignore"):
+        tail_peak = np.abs(err[:, tail]).max(axis=(1, 2))
+        settled = m["settled"].astype(bool) & (rate_peak < RATE_BAND_DEG_S)
     return {
-        "iae": iae,
-        "settle_s": last_out * dt,
-        "ss": ss,
-        "tail_peak": peak,
+        "iae": m["iae_deg_s"],
+        "settle_s": m["settling_time_s"].max(axis=1),
+        "ss": m["steady_state_mae_deg"],
+        "tail_peak": tail_peak,
         "tail_rate_peak": rate_peak,
-        "exited": exited,
+        "exited": t.left_envelope,
         "settled": settled,
     }
 
@@ -129,24 +164,31 @@ def grid() -> list[PIDGains]:
     return out
 
 
-def tune() -> PIDGains:
+def tune(chunk: int = 512) -> PIDGains:
+    """Grid search; the grid is flown ``chunk`` candidates at a time (float64 runs do not
+    depend on their batch, so chunking changes no number; it bounds the memory)."""
     cand, cs = grid(), cases()
     c, m = len(cand), len(cs)
-    env = make_env(
-        torch.tensor([x[0] for x in cs]).repeat(c, 1),
-        torch.tensor([x[1] for x in cs]).repeat(c, 1),
-        scaled(torch.tensor([x[2] for x in cs]).repeat(c)),
-    )
-    pid = PIDController([g for g in cand for _ in range(m)])
+    p = EnvConfig().params
     t0 = time.perf_counter()
-    res = run(env, pid)
+    parts = []
+    for lo in range(0, c, chunk):
+        block = cand[lo : lo + chunk]
+        sc = scenario(
+            [x[0] for x in cs] * len(block),
+            [p.arm_length * x[2] for x in cs] * len(block),
+            [p.yaw_coeff * x[2] for x in cs] * len(block),
+        )
+        trims = torch.tensor([x[1] for x in cs]).repeat(len(block), 1)
+        parts.append(run(Trimmed(pid_law([g for g in block for _ in range(m)]), trims, "pid"), sc))
+    res = {k: np.concatenate([r[k] for r in parts]) for k in parts[0]}
     print(
         f"grid: {c} candidates x {m} cases = {c * m} envs, rollout {time.perf_counter() - t0:.1f} s"
     )
-    nominal = torch.tensor([x[2] == 1.0 for x in cs])
-    cost = res["iae"].sum(-1).view(c, m)[:, nominal].sum(-1)
-    ok_nominal = res["settled"].view(c, m)[:, nominal].all(-1)
-    ok = res["settled"].view(c, m).all(-1)
+    nominal = np.array([x[2] == 1.0 for x in cs])
+    cost = res["iae"].sum(-1).reshape(c, m)[:, nominal].sum(-1)
+    ok_nominal = res["settled"].reshape(c, m)[:, nominal].all(-1)
+    ok = res["settled"].reshape(c, m).all(-1)
     print(
         f"feasible: {int(ok_nominal.sum())} on the nominal cases, "
         f"{int(ok.sum())} with the margin cases too"
@@ -154,7 +196,7 @@ def tune() -> PIDGains:
     if not bool(ok.any()):
         raise RuntimeError("no feasible candidate in the grid")
     for name, mask in (("nominal cases only", ok_nominal), ("with gain margin", ok)):
-        j = int(torch.where(mask, cost, torch.inf).argmin())
+        j = int(np.where(mask, cost, np.inf).argmin())
         print(f"  lowest IAE, {name}: {cost[j]:.2f} deg s  {cand[j]}")
     best = float(cost[ok].min())
     near = [j for j in range(c) if bool(ok[j]) and float(cost[j]) <= (1 + TOLERANCE) * best]
@@ -166,7 +208,7 @@ def tune() -> PIDGains:
     return cand[j]
 
 
-def report(title: str, res: dict[str, torch.Tensor], labels: list[str]) -> None:
+def report(title: str, res: dict[str, np.ndarray], labels: list[str]) -> None:
     print(
         f"{title}\n  {'case':30s} IAE deg s (r/p/y)  |e| last 2 s (r/p/y)  peak  rate_pk "
         "settle_s exited"
@@ -180,27 +222,30 @@ def report(title: str, res: dict[str, torch.Tensor], labels: list[str]) -> None:
         )
 
 
-def evaluate(gains: PIDGains) -> None:
+def evaluate_gains(gains: PIDGains) -> None:
     nominal = [x for x in cases() if x[2] == 1.0]
-    starts, trims = torch.tensor([x[0] for x in nominal]), torch.tensor([x[1] for x in nominal])
+    p = EnvConfig().params
+    sc = scenario([x[0] for x in nominal], [p.arm_length] * len(nominal))
+    trims = torch.tensor([x[1] for x in nominal])
     labels = [f"{tuple(int(v) for v in x[0])} trim={x[1] != (0.0,) * 4}" for x in nominal]
-    for name, pol in (("PID", PIDController(gains)), ("PD param_iii", PDController("param_iii"))):
-        res = run(make_env(starts, trims, QuadrotorParams()), pol)
-        report(f"nominal airframe (L = 0.31 m), {name}", res, labels)
+    for law, name in ((pid_law(gains), "PID"), (pd_law, "PD param_iii")):
+        res = run(Trimmed(law, trims, name), sc)
+        report(f"nominal airframe (L = {p.arm_length} m), {name}", res, labels)
 
 
 def arm_sweep(gains: PIDGains, integrator: str, substeps: int) -> None:
     """Robustness case I: arm length 0.1..1.2 m, inertia and mass unchanged."""
     n = len(ARM_LENGTHS)
-    params = QuadrotorParams(
-        arm_length=torch.tensor(ARM_LENGTHS), integrator=integrator, substeps=substeps
+    env_cfg = EnvConfig()
+    env_cfg = replace(
+        env_cfg, params=replace(env_cfg.params, integrator=integrator, substeps=substeps)
     )
+    sc = scenario([STARTS_DEG[1]] * n, list(ARM_LENGTHS))
     labels = [f"L={a:.1f} m" for a in ARM_LENGTHS]
-    for name, pol in (("PID", PIDController(gains)), ("PD param_iii", PDController("param_iii"))):
-        env = make_env(torch.tensor([STARTS_DEG[1]]).repeat(n, 1), torch.zeros(n, 4), params)
+    for law, name in ((pid_law(gains), "PID"), (pd_law, "PD param_iii")):
         report(
             f"arm sweep, start {STARTS_DEG[1]}, {integrator} x{substeps}, {name}",
-            run(env, pol),
+            run(Trimmed(law, torch.zeros(n, 4), name), sc, env_cfg),
             labels,
         )
 
@@ -216,7 +261,7 @@ def main() -> None:
     gains = DEFAULT_PID_GAINS if args.skip_tune else tune()
     if gains != DEFAULT_PID_GAINS:
         print(f"note: the tuned gains differ from DEFAULT_PID_GAINS = {DEFAULT_PID_GAINS}")
-    evaluate(gains)
+    evaluate_gains(gains)
     arm_sweep(gains, "euler", 1)
     arm_sweep(gains, "rk4", 10)
     print(f"total {time.perf_counter() - t0:.1f} s")

@@ -15,6 +15,8 @@ import pytest
 from quadrl.results import machine, metrics, stats, tables
 
 ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # benchmarks/ is a top-level directory, not installed
+    sys.path.insert(0, str(ROOT))
 
 # (defining module, name): what each consumer must import rather than define
 DEFINITIONS = {
@@ -35,7 +37,7 @@ DEFINITIONS = {
         "mean_motor_output",
     ),
     "quadrl.results.stats": ("student_t_quantile", "aggregate", "t_interval", "Interval"),
-    "quadrl.results.machine": ("machine_info", "cpu_model"),
+    "quadrl.results.machine": ("machine_info", "machine_line", "cpu_model", "load_average"),
     "quadrl.results.tables": ("md_table",),
 }
 
@@ -48,6 +50,9 @@ CONSUMERS = {
     "quadrl.reproduce.report": {"md_table": None, "write_json": None},
     "quadrl.reproduce.study": {"machine_info": None},
     "quadrl.robust.report": {"t_interval": None, "machine_info": None},
+    "benchmarks.threshold": {"metrics": "quadrl.results.metrics"},
+    "benchmarks.train": {"md_table": None, "machine_line": None},
+    "benchmarks.env": {"md_table": None, "machine_info": None, "machine_line": None},
 }
 
 

@@ -16,6 +16,7 @@ from quadrl.controllers.laws import PDGains, sas_throttle
 from quadrl.dynamics import DynamicsCoefficients, NonidealParams, QuadrotorParams, integrate
 from quadrl.dynamics.randomization import draw, parse_distribution
 from quadrl.envs.nonideal import NonidealModels
+from quadrl.envs.penalty import automatic_penalty, worst_step_reward
 from quadrl.transforms import StabilityAugmentationTransform
 
 PRIVILEGED_REFERENCE = {"motor_tau_rise": 0.1, "motor_tau_fall": 0.1, "command_delay": 5.0}
@@ -193,17 +194,17 @@ class QuadrotorAttitudeEnv(EnvBase):
             if self.desired_attitude_range is not None
             else float(self.desired_attitude.abs().max())
         )
-        # Worst reward of one step inside the envelope: every error component at most
-        # angle_limit + |desired|, every rate at most rate_limit.
-        self.worst_step_reward = (
-            self.alpha * math.sqrt(3.0) * (self.params.angle_limit + max_desired)
-            + self.beta * 3.0 * self.params.rate_limit**2
-        )
         self.termination_penalty = termination_penalty
         _check_nonneg("action_rate_penalty", action_rate_penalty)
         self.action_rate_penalty = float(action_rate_penalty)
-        # the worst step also pays the largest throttle change (each rotor 0 <-> 1)
-        self.worst_step_reward += 4.0 * self.action_rate_penalty
+        self.worst_step_reward = worst_step_reward(
+            self.alpha,
+            self.beta,
+            self.params.angle_limit,
+            self.params.rate_limit,
+            max_desired,
+            self.action_rate_penalty,
+        )
 
         # observation = [error, rates] * scale: normalised by the envelope and the rate limit
         self._obs_scale = torch.tensor(
@@ -578,7 +579,9 @@ class QuadrotorAttitudeEnv(EnvBase):
     def _penalty(self, step_count: torch.Tensor) -> torch.Tensor | float:
         if self.termination_penalty is not None:
             return self.termination_penalty
-        return self.worst_step_reward * (self.max_steps - step_count + 1).to(self.state_dtype)
+        return automatic_penalty(
+            self.worst_step_reward, self.max_steps, step_count, self.state_dtype
+        )
 
     def _check_action(self, action: torch.Tensor) -> None:
         if not action.is_floating_point():

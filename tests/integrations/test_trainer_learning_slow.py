@@ -1,4 +1,5 @@
-"""PPO-DWC through TorchRL's PPOTrainer reaches scripts/bench_train.py's threshold (slow)."""
+"""PPO-DWC through TorchRL's PPOTrainer reaches the training benchmark's threshold
+(``benchmarks/threshold.py``, slow)."""
 
 from __future__ import annotations
 
@@ -14,27 +15,27 @@ from .conftest import ROOT
 
 @pytest.mark.slow
 def test_ppo_dwc_through_ppotrainer_reaches_the_benchmark_threshold(train_cfg):
-    sys.path.insert(0, str(ROOT / "scripts"))
+    sys.path.insert(0, str(ROOT))
     try:
-        import bench_train
+        from benchmarks import runs, threshold
     finally:
-        sys.path.remove(str(ROOT / "scripts"))
-    # bench_train's settings: conf defaults, learning-rate decay over its SCHEDULE
+        sys.path.remove(str(ROOT))
+    # the benchmark's settings: conf defaults, learning-rate decay over its SCHEDULE
     cfg, _ = train_cfg(
         "algo=ppo_dwc",
         "env.num_envs=1024",
         "collector.frames_per_batch=32768",
-        f"collector.total_frames={bench_train.SCHEDULE}",
+        f"collector.total_frames={runs.SCHEDULE}",
         "checkpoint.every_iters=1000000",
     )
-    evaluator = bench_train.Evaluator(cfg)
+    evaluator = threshold.Evaluator(cfg)
     trainer = make_ppo_trainer(cfg)
     cap = 3_000_000  # the benchmark's five seeds reach it by 0.85 M frames (docs/benchmarks.md)
     result: dict = {}
 
     def check() -> None:
         metrics = evaluator(deterministic_policy(trainer.loss_module.actor_network))
-        if bench_train.base_pass(metrics):
+        if threshold.base_pass(metrics):
             result["frames"] = trainer.collected_frames
             trainer.request_stop("threshold reached")
         elif trainer.collected_frames >= cap:

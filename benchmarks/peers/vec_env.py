@@ -3,8 +3,8 @@
 Same dynamics as :class:`quadrl.envs.QuadrotorAttitudeEnv` (``quadrl.dynamics.integrate``
 with the run's airframe) and the same semantics: observation
 ``[(attitude - desired) / angle_limit, rates / rate_limit]``, throttle clipped to [0, 1],
-Eq. (18) reward, termination when any angle leaves the envelope with the automatic penalty
-``worst_step_reward * (max_steps - step_count + 1)``, truncation after ``max_steps``, and
+Eq. (18) reward, termination when any angle leaves the envelope with the env's automatic
+penalty (:mod:`quadrl.envs.penalty`, imported), truncation after ``max_steps``, and
 uniform random starts. No TensorDict: one call per step returns plain tensors, and done envs
 are reset in place (the pre-reset observation is returned for value bootstrapping).
 ``check_against_quadrl`` asserts that a step matches the quadrl env's.
@@ -15,11 +15,13 @@ from __future__ import annotations
 import math
 
 import torch
+from tensordict import TensorDict
 from torch import Tensor
 
 from quadrl.config import EnvConfig
 from quadrl.dynamics import DynamicsCoefficients, integrate
-from quadrl.training.factory import make_params
+from quadrl.envs.penalty import automatic_penalty, worst_step_reward
+from quadrl.training.factory import make_base_env, make_params
 
 
 class BatchedAttitudeEnv:
@@ -39,6 +41,10 @@ class BatchedAttitudeEnv:
             )
         if cfg.randomize_arm_length is not None or cfg.init_rate_range_deg != 0:
             raise ValueError("the peer env supports neither randomised airframes nor initial rates")
+        if cfg.action_rate_penalty != 0 or cfg.randomize is not None:
+            raise ValueError(
+                "the peer env supports neither env.action_rate_penalty nor env.randomize"
+            )
         self.n = num_envs or cfg.num_envs
         self.p = make_params(cfg.params)
         self.c = DynamicsCoefficients.from_params(self.p)
@@ -47,9 +53,8 @@ class BatchedAttitudeEnv:
         self.init_range = math.radians(cfg.init_attitude_range_deg)
         self.desired = torch.deg2rad(torch.tensor(cfg.desired_attitude_deg)).expand(self.n, 3)
         max_desired = float(self.desired.abs().max())
-        self.worst_step_reward = (
-            self.alpha * math.sqrt(3.0) * (self.p.angle_limit + max_desired)
-            + self.beta * 3.0 * self.p.rate_limit**2
+        self.worst_step_reward = worst_step_reward(
+            self.alpha, self.beta, self.p.angle_limit, self.p.rate_limit, max_desired
         )
         self.gen = torch.Generator().manual_seed(seed)
         self.attitude = torch.zeros(self.n, 3)
@@ -88,7 +93,7 @@ class BatchedAttitudeEnv:
         steps = steps + 1
         terminated = (attitude.abs() > p.angle_limit).any(-1)
         truncated = steps >= self.max_steps
-        penalty = self.worst_step_reward * (self.max_steps - steps + 1).to(reward.dtype)
+        penalty = automatic_penalty(self.worst_step_reward, self.max_steps, steps, reward.dtype)
         reward = reward - terminated * penalty
         return attitude, rates, steps, reward, terminated, truncated
 
@@ -111,10 +116,6 @@ class BatchedAttitudeEnv:
 def check_against_quadrl(cfg: EnvConfig, n: int = 256, steps: int = 300, seed: int = 0) -> None:
     """Assert that rewards, terminations, truncations and observations match
     ``QuadrotorAttitudeEnv`` on the same starts and random throttles (no resets involved)."""
-    from tensordict import TensorDict
-
-    from quadrl.training.factory import make_base_env
-
     g = torch.Generator().manual_seed(seed)
     start_deg = (2 * torch.rand(n, 3, generator=g) - 1) * cfg.init_attitude_range_deg
     ref = make_base_env(cfg, num_envs=n, seed=seed, initial_attitude_deg=start_deg)

@@ -1,4 +1,4 @@
-"""Shared by the benchmark scripts: write one generated section of docs/benchmarks.md."""
+"""Write one generated section of ``docs/benchmarks.md`` (shared by every benchmark)."""
 
 from __future__ import annotations
 

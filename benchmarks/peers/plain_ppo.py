@@ -1,7 +1,7 @@
 """A hand-written PPO in plain torch (CleanRL ``ppo_continuous_action.py`` style), used only
-as a reference point by ``scripts/bench_train.py``.
+as a reference point by ``benchmarks/train.py``.
 
-Same task (:class:`peers.vec_env.BatchedAttitudeEnv`, i.e. ``quadrl.dynamics.integrate``
+Same task (:class:`benchmarks.peers.vec_env.BatchedAttitudeEnv`, i.e. ``quadrl.dynamics.integrate``
 with the quadrl env's reward, penalty and termination), same networks (2 x 64 tanh,
 orthogonal init, last layer gain 0.01 / 1.0; Gaussian mean ``0.5 + 0.5 net(obs)`` in
 throttle units, state-independent std ``0.5 exp(log_std)``) and the same hyperparameters
@@ -20,7 +20,7 @@ from collections.abc import Callable
 import torch
 from torch import Tensor, nn
 
-from peers.vec_env import BatchedAttitudeEnv
+from benchmarks.peers.vec_env import BatchedAttitudeEnv
 from quadrl.config import TrainConfig
 from quadrl.training.threads import apply_threads
 

@@ -1,5 +1,5 @@
 """Stable-Baselines3's PPO on quadrl's Gymnasium vector env, used only as a reference point
-by ``scripts/bench_train.py`` (``stable-baselines3`` is in the ``dev`` extra).
+by ``benchmarks/train.py`` (``stable-baselines3`` is in the ``dev`` extra).
 
 The env is :class:`quadrl.gym.AttitudeVectorEnv` (the training env itself, one batched
 torch step per call) with ``SAME_STEP`` autoreset, through :func:`quadrl.gym.sb3.sb3_vec_env`.
