@@ -23,3 +23,14 @@ def write_section(path: str, block: str, section: str, script: str) -> None:
         text = text.rstrip("\n") + f"\n\n{section}\n\n{generated}\n"
     with open(path, "w") as f:
         f.write(text)
+
+
+def publish(lines: list[str], path: str | None, section: str, script: str) -> str:
+    """Join a benchmark's report ``lines``, print the block and, with ``path``, write it
+    as ``script``'s section of that page (:func:`write_section`); returns the block."""
+    block = "\n".join(lines) + "\n"
+    print()
+    print(block)
+    if path:
+        write_section(path, block, section, script)
+    return block

@@ -35,7 +35,7 @@ from torchrl.collectors import Collector
 from torchrl.envs import TransformedEnv
 from torchrl.envs.utils import step_mdp
 
-from benchmarks.doc import write_section
+from benchmarks.doc import publish
 from quadrl import keys
 from quadrl.controllers.laws import pd_gain_matrix
 from quadrl.dynamics import integrate
@@ -312,7 +312,7 @@ def profile_by_package(n: int, steps: int) -> tuple[list[tuple[str, float]], lis
     stats = pstats.Stats(prof)
     groups: dict[str, float] = defaultdict(float)
     rows = []
-    for (file, line, func), (_, _, tottime, _, _) in stats.stats.items():
+    for (file, line, func), (_, _, tottime, _, _) in stats.stats.items():  # type: ignore[attr-defined]
         if "quadrl" in file:
             g = "quadrl (env, SAS, dynamics, laws)"
         elif "torchrl" in file:
@@ -470,9 +470,4 @@ def main(argv: Sequence[str] | None = None) -> str:
             )
         )
         lines += ["", "Top functions by self time:", "", "```", *top, "```"]
-    block = "\n".join(lines) + "\n"
-    print()
-    print(block)
-    if args.write:
-        write_section(args.write, block, SECTION, "bench_env.py")
-    return block
+    return publish(lines, args.write, SECTION, "bench_env.py")

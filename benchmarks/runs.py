@@ -63,7 +63,9 @@ class Watch:
         self.evaluator, self.passes, self.every, self.cap = evaluator, passes, every, cap
         self.to_policy, self.verbose = to_policy, verbose
         self.t0 = time.perf_counter()
-        self.eval_s, self.hit, self.last, self.frames, self.train_s = 0.0, None, None, 0, 0.0
+        self.eval_s, self.frames, self.train_s = 0.0, 0, 0.0
+        self.hit: dict[str, float] | None = None  # frames and wall-clock at the threshold
+        self.last: dict[str, Any] = {}  # the last evaluation
 
     def __call__(self, stats: dict[str, float], actor) -> bool:
         now = time.perf_counter()

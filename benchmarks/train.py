@@ -36,7 +36,7 @@ from collections.abc import Callable, Sequence
 from functools import partial
 from typing import Any
 
-from benchmarks.doc import write_section
+from benchmarks.doc import publish
 from benchmarks.peers.vec_env import check_against_quadrl
 from benchmarks.profiling import profile_iterations
 from benchmarks.runs import SCHEDULE, compose_cfg, run_peer, run_quadrl
@@ -368,12 +368,7 @@ def main(argv: Sequence[str] | None = None) -> str:
     lines += [machine, f"Date: {datetime.date.today().isoformat()}. Command: `{cmd}`", ""]
     if args.profile is not None:
         lines += profile_section(args)
-    block = "\n".join(lines) + "\n"
-    print()
-    print(block)
-    if args.write:
-        write_section(args.write, block, SECTION, "bench_train.py")
-    return block
+    return publish(lines, args.write, SECTION, "bench_train.py")
 
 
 def _has_sb3() -> bool:

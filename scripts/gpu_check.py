@@ -38,7 +38,7 @@ SCRIPTS = ROOT / "scripts"
 sys.path.insert(0, str(ROOT))  # benchmarks/
 
 from benchmarks import runs, threshold  # noqa: E402
-from benchmarks.doc import write_section  # noqa: E402
+from benchmarks.doc import publish  # noqa: E402
 from quadrl.config import register_configs  # noqa: E402
 from quadrl.results.machine import load_average  # noqa: E402
 
@@ -179,11 +179,7 @@ def main() -> None:
         f"Total {time.perf_counter() - t0:.0f} s. Command: "
         f"`python scripts/gpu_check.py {' '.join(sys.argv[1:])}`",
     ]
-    block = "\n".join(lines) + "\n"
-    print()
-    print(block)
-    if write:
-        write_section(write, block, SECTION, "gpu_check.py")
+    publish(lines, write, SECTION, "gpu_check.py")
 
 
 if __name__ == "__main__":

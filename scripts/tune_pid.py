@@ -20,7 +20,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -107,7 +107,7 @@ def pd_law(base: QuadrotorAttitudeEnv) -> PDController:
 
 
 def scenario(
-    starts: list[tuple[float, ...]], arms: list[float], yaw_coeffs: list[float] | None = None
+    starts: Sequence[Sequence[float]], arms: list[float], yaw_coeffs: list[float] | None = None
 ) -> ScenarioConfig:
     """Run ``i``: start ``starts[i]``, arm length ``arms[i]`` (and yaw coefficient), 10 s."""
     params = ScenarioParams(yaw_coeff=yaw_coeffs)
@@ -146,7 +146,10 @@ def run(
     }
 
 
-def cases() -> list[tuple[tuple[float, ...], tuple[float, ...], float]]:
+Case = tuple[tuple[float, float, float], tuple[float, float, float, float], float]
+
+
+def cases() -> list[Case]:
     """(start deg, trim, effectiveness scale): nominal cases first, then gain-margin cases."""
     nominal = [(s, t, 1.0) for s in STARTS_DEG for t in ((0.0,) * 4, TRIM)]
     margin = [(s, TRIM, g) for s in (STARTS_DEG[0], STARTS_DEG[3]) for g in MARGIN_SCALES]
@@ -188,7 +191,7 @@ def tune(chunk: int = 512) -> PIDGains:
     nominal = np.array([x[2] == 1.0 for x in cs])
     cost = res["iae"].sum(-1).reshape(c, m)[:, nominal].sum(-1)
     ok_nominal = res["settled"].reshape(c, m)[:, nominal].all(-1)
-    ok = res["settled"].reshape(c, m).all(-1)
+    ok = np.asarray(res["settled"].reshape(c, m).all(-1))
     print(
         f"feasible: {int(ok_nominal.sum())} on the nominal cases, "
         f"{int(ok.sum())} with the margin cases too"

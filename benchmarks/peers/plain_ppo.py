@@ -77,6 +77,8 @@ def train(
     env = BatchedAttitudeEnv(cfg.env, seed=cfg.seed)
     agent = Agent(cfg.model.hidden, cfg.model.init_std)
     optim = torch.optim.Adam(agent.parameters(), lr=cfg.optim.lr, eps=cfg.optim.eps)
+    # optim.max_grad_norm: null = no clipping (regime=disc), as in quadrl's loop
+    max_norm = math.inf if cfg.optim.max_grad_norm is None else cfg.optim.max_grad_norm
 
     obs_buf = torch.zeros(n_steps, n_envs, 6)
     final_obs_buf = torch.zeros(n_steps, n_envs, 6)
@@ -144,7 +146,7 @@ def train(
                 loss = pg_loss + a.critic_coeff * v_loss - a.entropy_coeff * entropy
                 optim.zero_grad(set_to_none=True)
                 loss.backward()
-                nn.utils.clip_grad_norm_(agent.parameters(), cfg.optim.max_grad_norm)
+                nn.utils.clip_grad_norm_(agent.parameters(), max_norm)
                 optim.step()
         frames += batch
         stats = {

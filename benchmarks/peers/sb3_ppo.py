@@ -82,7 +82,8 @@ def train(
         clip_range=a.clip_epsilon,
         ent_coef=a.entropy_coeff,
         vf_coef=a.critic_coeff,
-        max_grad_norm=cfg.optim.max_grad_norm,
+        # null = no clipping (regime=disc), as in quadrl's loop
+        max_grad_norm=math.inf if cfg.optim.max_grad_norm is None else cfg.optim.max_grad_norm,
         normalize_advantage=a.normalize_advantage,
         policy_kwargs={
             "net_arch": {"pi": [cfg.model.hidden] * 2, "vf": [cfg.model.hidden] * 2},
