@@ -405,6 +405,63 @@ class QuadrotorAttitudeEnv(EnvBase):
         """The gains of the SAS law applied inside the step (:meth:`fuse_sas`), or None."""
         return self._sas_gains
 
+    @property
+    def fused_sas_lift(self) -> float | torch.Tensor | None:
+        """Total lift (N) the fused SAS law's hover term uses: the transform's explicit
+        ``total_lift``, else this env's per-env lift ``(N,)``; None without a fused law."""
+        if self._sas_gains is None:
+            return None
+        return self.total_lift if self._sas_lift is None else self._sas_lift
+
+    # ------------------------------------------------------------------ state
+    def state_dict(self, *args: Any, **kwargs: Any) -> dict[str, Any]:  # type: ignore[override]
+        """What this env object carries between steps, for an exact resume.
+
+        The env is stateless in TorchRL's sense: the rollout state (attitude, rates, step
+        counts and the non-ideal models' rotor speeds, delay line, sensor bias and
+        disturbance torque) lives in the tensordict the caller steps (a collector's
+        carrier). What the object itself changes is its generator (every random draw) and
+        the per-env parameter values redrawn at resets (airframe and non-ideal settings);
+        everything else derives from those and the constructor's arguments.
+
+        Returns:
+            ``{"params": {field: (N,) float64}, "generator": uint8 CPU tensor}`` (copies).
+        """
+        return {
+            "params": {k: v.clone() for k, v in self._param_tensors.items()},
+            "generator": self._generator.get_state(),
+        }
+
+    def load_state_dict(  # type: ignore[override]
+        self, state_dict: Mapping[str, Any], *args: Any, **kwargs: Any
+    ) -> None:
+        """Restore :meth:`state_dict`'s output (from an env built with the same arguments);
+        the derived coefficients and model tensors are recomputed from it. An empty mapping
+        (what TorchRL's ``Collector.state_dict`` holds for an untransformed env) restores
+        nothing, as ``nn.Module.load_state_dict`` would for a module without state.
+
+        Raises:
+            ValueError: a missing or unexpected parameter, or one of another shape (naming it).
+        """
+        if not state_dict:
+            return
+        params = state_dict["params"]
+        missing = sorted(set(self._param_tensors) - set(params))
+        extra = sorted(set(params) - set(self._param_tensors))
+        if missing or extra:
+            raise ValueError(f"env state: parameters missing {missing}, unexpected {extra}")
+        for name, value in params.items():
+            if tuple(value.shape) != (self.num_envs,):
+                raise ValueError(
+                    f"env state: params.{name} has shape {tuple(value.shape)}, "
+                    f"expected ({self.num_envs},) (num_envs)"
+                )
+        generator = state_dict["generator"].cpu()  # a generator's state is a CPU tensor
+        for name, value in params.items():
+            self._param_tensors[name] = value.to(self.device, torch.float64).clone()
+        self._refresh_coefficients()
+        self._generator.set_state(generator)
+
     # ------------------------------------------------------------------ models
     def _redraw(self, mask: torch.Tensor | None) -> None:
         """New per-env values of the randomised fields for the envs in ``mask`` (all if

@@ -112,8 +112,7 @@ def spec_from_env(
     sas = None
     if getattr(base, "fused_sas", None) is not None:  # the SAS law inside the env step
         gains = base.fused_sas
-        lift = base._sas_lift if base._sas_lift is not None else base.total_lift
-        sas = Sas(k_p=gains.k_p, k_d=gains.k_d, total_lift=_one_lift(lift))
+        sas = Sas(k_p=gains.k_p, k_d=gains.k_d, total_lift=_one_lift(base.fused_sas_lift))
     for t in _transforms(env):
         if isinstance(t, StabilityAugmentationTransform):
             sas = Sas(k_p=t.gains.k_p, k_d=t.gains.k_d, total_lift=_one_lift(t.total_lift))

@@ -43,10 +43,13 @@ from torchrl.trainers.algorithms import PPOTrainer
 from torchrl.weight_update import NoWeightSyncScheme
 
 from quadrl.config import ConfigError, TrainConfig
-from quadrl.models import build_actor, build_critic, collection_policy
-from quadrl.training.factory import make_env, make_loss, model_kwargs
+from quadrl.models import collection_policy
+from quadrl.objectives import LOSS_KEYS
+from quadrl.training.episodes import EpisodeWindow
+from quadrl.training.factory import build_learner
 from quadrl.training.logger import route_torchrl_logging
-from quadrl.training.loop import _LOSS_KEYS, EpisodeWindow, resolve_device
+from quadrl.training.loop import resolve_device
+from quadrl.training.state import collector_carrier, load_collector_carrier
 from quadrl.training.threads import AUTO, apply_threads
 
 __all__ = [
@@ -178,7 +181,8 @@ class EpisodeStats(TrainerHookBase):
     """quadrl's episode statistics (``return_mean``, ``episode_length_mean``,
     ``crash_fraction``) over the last ``size`` finished episodes, logged through the
     trainer's logger at ``pre_steps_log``; the episodes are counted at ``batch_process``,
-    before :class:`SelectLossKeys` drops keys. Reuses :class:`quadrl.training.loop.EpisodeWindow`.
+    before :class:`SelectLossKeys` drops keys. Reuses
+    :class:`quadrl.training.episodes.EpisodeWindow`.
 
     Args:
         size: window length in episodes; ``None``: the collector env's batch size, as
@@ -201,14 +205,10 @@ class EpisodeStats(TrainerHookBase):
         return {"episodes": float(episodes), **self.window.stats()}
 
     def state_dict(self) -> dict[str, Any]:
-        w = self.window
-        return {"returns": w.returns, "lengths": w.lengths, "crashed": w.crashed}
+        return self.window.state_dict()
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
-        w = self.window
-        w.returns, w.lengths, w.crashed = (
-            state_dict[k].cpu() for k in ("returns", "lengths", "crashed")
-        )
+        self.window.load_state_dict(state_dict)
 
     def register(self, trainer: Trainer, name: str = "episode_stats") -> None:
         if self.window.size == 0:
@@ -232,7 +232,7 @@ class SelectLossKeys(TrainerHookBase):
     """
 
     def __init__(self, extra: tuple = ()) -> None:
-        self.keys = (*_LOSS_KEYS, ("next", "done"), *extra)
+        self.keys = (*LOSS_KEYS, ("next", "done"), *extra)
 
     def __call__(self, batch: TensorDictBase) -> TensorDictBase:
         return batch.select(*self.keys, strict=False)
@@ -251,9 +251,11 @@ class ExactResumeState(TrainerHookBase):
     """The streams TorchRL's checkpoint does not hold, as one checkpoint component.
 
     ``Collector.state_dict`` keeps the env transforms' state and the frame counters, not the
-    envs' current mid-episode states (the collector's carrier), the env's own generator or
-    its per-env airframe parameters (resampled at resets under domain randomisation).
-    Without them a resumed run restarts every episode and draws other initial states.
+    envs' current mid-episode states (the collector's carrier,
+    :func:`~quadrl.training.state.collector_carrier`) nor the env's own state
+    (:meth:`QuadrotorAttitudeEnv.state_dict`: its generator and per-env parameters,
+    resampled at resets under domain randomisation). Without them a resumed run restarts
+    every episode and draws other initial states.
 
     Args:
         collector: the trainer's :class:`~torchrl.collectors.Collector` over a
@@ -265,24 +267,17 @@ class ExactResumeState(TrainerHookBase):
         self.collector: Any = collector
 
     def state_dict(self) -> dict[str, Any]:
-        base = self.collector.env.base_env
         return {
-            "carrier": self.collector._carrier.clone(),
-            "env_params": {k: v.clone() for k, v in base._param_tensors.items()},
-            "env_rng": base._generator.get_state(),
+            "carrier": collector_carrier(self.collector).clone(),
+            "env": self.collector.env.base_env.state_dict(),
         }
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
-        base = self.collector.env.base_env
-        carrier = state_dict["carrier"]
-        if not isinstance(carrier, TensorDictBase):
-            carrier = TensorDict(carrier)
-        self.collector._carrier.update(carrier.to(self.collector._carrier.device))
-        base._param_tensors.update(
-            {k: v.to(base.device) for k, v in state_dict["env_params"].items()}
-        )
-        base._refresh_coefficients()
-        base._generator.set_state(state_dict["env_rng"].cpu())
+        load_collector_carrier(self.collector, state_dict["carrier"])
+        env = state_dict.get("env")
+        if env is None:  # written before the env had a state_dict
+            env = {"params": state_dict["env_params"], "generator": state_dict["env_rng"]}
+        self.collector.env.base_env.load_state_dict(env)
 
     def register(self, trainer: Trainer, name: str = "quadrl_streams") -> None:
         if self.collector is None:
@@ -416,20 +411,8 @@ def make_ppo_trainer(
     route_torchrl_logging()
     apply_threads(cfg.torch_threads)
     torch.manual_seed(cfg.seed)
-    env = make_env(cfg.env, cfg.sas, device, seed=cfg.seed)
-    actor = build_actor(env.action_spec, **model_kwargs(cfg.model)).to(device)
-    critic = build_critic(hidden=cfg.model.hidden, depth=cfg.model.depth, init=cfg.model.init).to(
-        device
-    )
-    loss_module = make_loss(cfg.algo, actor, critic)
-    advantage = GAE(  # as quadrl's loop: without vmap (faster on CPU, same numbers)
-        gamma=cfg.algo.gamma,
-        lmbda=cfg.algo.lmbda,
-        value_network=critic,
-        average_gae=False,
-        deactivate_vmap=True,
-    )
-    optim = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr, eps=cfg.optim.eps)
+    learner = build_learner(cfg, device)  # the loop's env, networks, loss, GAE and Adam
+    env, actor, loss_module, optim = learner.env, learner.actor, learner.loss, learner.optim
     fpb = cfg.collector.frames_per_batch
     n_iters = max(1, math.ceil(cfg.collector.total_frames / fpb))
     scheduler = None
@@ -485,7 +468,7 @@ def make_ppo_trainer(
             weight_update_map={"policy": "loss_module.actor_network"},
             log_rewards=False,
         )
-    register_dwc_hooks(trainer, advantage, exact_resume=exact_resume)
+    register_dwc_hooks(trainer, learner.advantage, exact_resume=exact_resume)
     # quadrl's loop empties its buffer before each batch, which drops the sampler's
     # prefetched permutation: doing the same keeps both paths on one RNG stream
     trainer.register_op("batch_process", _EmptyReplay(replay))

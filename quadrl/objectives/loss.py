@@ -33,6 +33,22 @@ behaviour policy at the start of the iteration (batch reuse; 1 for on-policy sam
 When present, advantages are normalised with DISC's IS weights
 (:func:`quadrl.objectives.dwc.is_weighted_normalize`)."""
 
+LOSS_KEYS: tuple[NestedKey, ...] = (
+    keys.OBSERVATION,
+    keys.PRIVILEGED,  # asymmetric critic only (select with strict=False)
+    "action",
+    "action_log_prob",
+    keys.LOG_PROB_DIMS,
+    "advantage",
+    "value_target",
+    "state_value",
+    ON_POLICY,
+    IS_TRACE,  # last: only read with algo.dwc.is_weighted_advantage
+)
+"""Every key quadrl's PPO and DWC losses read from a minibatch: a training loop selects
+these from a collected batch before sampling minibatches, since indexing every collected
+key costs more than the loss itself."""
+
 _UNSUPPORTED = ("delay_actor", "max_importance_ratio")
 
 

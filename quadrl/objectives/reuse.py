@@ -162,6 +162,24 @@ class BatchReuseBuffer:
     def clear(self) -> None:
         self._batches.clear()
 
+    def state_dict(self) -> dict[str, Any]:
+        """The kept batches (oldest first), for an exact resume: they are the data of the
+        next iterations' minibatches. A checkpoint holds up to ``capacity`` batches."""
+        return {"batches": list(self._batches)}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict`'s batches.
+
+        Raises:
+            ValueError: more batches than ``capacity``.
+        """
+        batches = list(state_dict["batches"])
+        if len(batches) > self.capacity:
+            raise ValueError(
+                f"reuse state holds {len(batches)} batches, more than capacity={self.capacity}"
+            )
+        self._batches = deque(batches, maxlen=self.capacity)
+
     def add(self, batch: TensorDictBase) -> None:
         """Store a detached copy of a freshly collected batch ``(*B, T)`` (evicts the oldest)."""
         if batch.batch_dims < 1:

@@ -21,6 +21,11 @@ from quadrl.models import build_actor, input_dims
 
 CHECKPOINT_NAME = "checkpoint.pt"
 
+CHECKPOINT_FORMAT = 2
+"""Layout version of the training checkpoints this quadrl writes (the ``"format"`` entry;
+none in format 1, before :class:`~quadrl.training.state.TrainState`). Formats 1 and 2 are
+read; a newer one is refused with a one-line error."""
+
 
 def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> Path:
     """Write ``payload`` to ``path`` atomically: a crash leaves the old file or the new one,
@@ -70,7 +75,23 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
     needed = ("config", "loss")
     if not isinstance(payload, dict) or any(k not in payload for k in needed):
         raise CheckpointError(f"{p} is not a quadrl training checkpoint")
+    check_format(payload, p)
     return payload
+
+
+def check_format(payload: dict[str, Any], source: str | Path) -> int:
+    """The payload's layout version; a version this quadrl cannot read raises.
+
+    Raises:
+        CheckpointError: ``"format"`` is not an int from 1 to :data:`CHECKPOINT_FORMAT`.
+    """
+    fmt = payload.get("format", 1)
+    if isinstance(fmt, bool) or not isinstance(fmt, int) or not 1 <= fmt <= CHECKPOINT_FORMAT:
+        raise CheckpointError(
+            f"checkpoint {source} has format {fmt!r}; this quadrl reads formats 1 to "
+            f"{CHECKPOINT_FORMAT} (written by a newer quadrl?)"
+        )
+    return fmt
 
 
 def config_from_checkpoint(payload: dict[str, Any]) -> TrainConfig:

@@ -1,19 +1,32 @@
-"""Build envs, models and losses from typed configs."""
+"""Build envs, models, losses and the whole learner from typed configs."""
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import torch
 from torchrl.envs import CatFrames, Compose, RewardSum, TransformedEnv
+from torchrl.modules import ProbabilisticActor, ValueOperator
 from torchrl.objectives import LossModule
+from torchrl.objectives.value import GAE
 
 from quadrl import keys
-from quadrl.config import AlgoConfig, ConfigError, EnvConfig, ModelConfig, ParamsConfig, SasConfig
+from quadrl.config import (
+    AlgoConfig,
+    ConfigError,
+    EnvConfig,
+    ModelConfig,
+    ParamsConfig,
+    SasConfig,
+    TrainConfig,
+)
 from quadrl.controllers.laws import PDGains
 from quadrl.dynamics import NonidealParams, QuadrotorParams
 from quadrl.envs import QuadrotorAttitudeEnv
+from quadrl.models import build_actor, build_critic, input_dims
+from quadrl.objectives import BatchReuseBuffer
 from quadrl.transforms import StabilityAugmentationTransform
 from quadrl.transforms.normalization import ReturnScaling, observation_normalization
 
@@ -185,3 +198,68 @@ def model_kwargs(cfg: ModelConfig) -> dict[str, Any]:
         "init": cfg.init,
         "init_std": cfg.init_std,
     }
+
+
+@dataclass
+class Learner:
+    """One training run's env and learning pieces, built by :func:`build_learner`.
+
+    Attributes:
+        env: the training env (:func:`make_env`); ``env.base_env`` is the
+            :class:`~quadrl.envs.QuadrotorAttitudeEnv`.
+        actor: Gaussian actor (:func:`quadrl.models.build_actor`).
+        critic: value network (asymmetric when the env writes ``"privileged"``).
+        loss: :func:`make_loss`'s module over ``actor`` and ``critic``.
+        advantage: TorchRL's GAE over ``critic`` (once per collected batch).
+        optim: Adam over ``loss``'s parameters.
+    """
+
+    env: TransformedEnv
+    actor: ProbabilisticActor
+    critic: ValueOperator
+    loss: LossModule
+    advantage: GAE
+    optim: torch.optim.Optimizer
+
+
+def build_learner(cfg: TrainConfig, device: torch.device) -> Learner:
+    """The env, actor, critic, loss, GAE and optimiser of ``cfg``, as both quadrl's loop and
+    :func:`quadrl.integrations.make_ppo_trainer` train them.
+
+    The networks' initial weights come from torch's global RNG in this construction order
+    (env reset draws use the env's own generator), so a caller that seeds torch first gets
+    the same weights on every path.
+    """
+    env = make_env(cfg.env, cfg.sas, device, seed=cfg.seed, gamma=cfg.algo.gamma)
+    obs_dim, privileged_dim = input_dims(env)
+    actor = build_actor(env.action_spec, obs_dim, **model_kwargs(cfg.model)).to(device)
+    critic = build_critic(
+        obs_dim,
+        hidden=cfg.model.hidden,
+        depth=cfg.model.depth,
+        init=cfg.model.init,
+        privileged_dim=privileged_dim,
+    ).to(device)
+    loss = make_loss(cfg.algo, actor, critic)
+    # without vmap: two plain critic calls (obs, next obs) cost half of the vmapped one on CPU
+    advantage = GAE(
+        gamma=cfg.algo.gamma,
+        lmbda=cfg.algo.lmbda,
+        value_network=critic,
+        average_gae=False,
+        deactivate_vmap=True,
+    )
+    optim = torch.optim.Adam(loss.parameters(), lr=cfg.optim.lr, eps=cfg.optim.eps)
+    return Learner(env, actor, critic, loss, advantage, optim)
+
+
+def make_reuse_buffer(algo: AlgoConfig) -> BatchReuseBuffer | None:
+    """DISC's batch reuse buffer when ``algo`` asks for it (``loss=dwc``, ``dwc.reuse``)."""
+    if algo.loss != "dwc" or not algo.dwc.reuse:
+        return None
+    return BatchReuseBuffer(
+        capacity=algo.dwc.reuse_capacity,
+        max_ratio_deviation=algo.dwc.reuse_max_deviation,
+        gamma=algo.gamma,
+        lmbda=algo.lmbda,
+    )

@@ -2,8 +2,8 @@
 
 A thin wiring of TorchRL pieces that reads top to bottom (CleanRL style) rather than
 TorchRL's ``Trainer``: the loop needs a once-per-iteration ``alpha_IS`` update, exact resume
-(collector carrier, RNG streams) and atomic checkpoints, which the Trainer's hooks and its
-own checkpointing would only wrap.
+(:class:`~quadrl.training.state.TrainState`) and atomic checkpoints, which the Trainer's
+hooks and its own checkpointing would only wrap.
 """
 
 from __future__ import annotations
@@ -17,26 +17,28 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from tensordict import TensorDict
+from omegaconf import OmegaConf
+from tensordict import TensorDictBase
 from torch import Tensor
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacement
-from torchrl.objectives.value import GAE
 from tqdm.auto import tqdm
 
-from quadrl import keys
-from quadrl.config import ConfigError, TrainConfig
+from quadrl.config import AlgoConfig, ConfigError, TrainConfig
 from quadrl.errors import CheckpointError
-from quadrl.models import build_actor, build_critic, collection_policy, input_dims
-from quadrl.objectives import ON_POLICY
-from quadrl.objectives.loss import IS_TRACE
-from quadrl.training.checkpoint import CHECKPOINT_NAME, load_checkpoint, save_checkpoint
-from quadrl.training.factory import make_env, make_loss, model_kwargs
+from quadrl.models import collection_policy
+from quadrl.objectives import LOSS_KEYS, BatchReuseBuffer, ReuseSampler
+from quadrl.training.checkpoint import CHECKPOINT_NAME
+from quadrl.training.episodes import EpisodeWindow
+from quadrl.training.factory import Learner, build_learner, make_reuse_buffer
 from quadrl.training.guard import check_finite
 from quadrl.training.logger import RunLogger, route_torchrl_logging, truncate_csv
 from quadrl.training.schedule import LinearDecay
+from quadrl.training.state import TrainState
 from quadrl.training.threads import AUTO, apply_threads
 from quadrl.transforms.normalization import observation_norm_state
+
+__all__ = ["EpisodeWindow", "TrainResult", "resolve_device", "train"]
 
 log = logging.getLogger(__name__)
 
@@ -83,54 +85,23 @@ def train(
     route_torchrl_logging()
     apply_threads(cfg.torch_threads)
     torch.manual_seed(cfg.seed)
+    config = config_container if config_container is not None else _asdict(cfg)
 
-    payload = load_checkpoint(cfg.resume, map_location=device) if cfg.resume else None
-    env = make_env(cfg.env, cfg.sas, device, seed=cfg.seed, gamma=cfg.algo.gamma)
-    obs_dim, privileged_dim = input_dims(env)
-    actor = build_actor(env.action_spec, obs_dim, **model_kwargs(cfg.model)).to(device)
-    critic = build_critic(
-        obs_dim,
-        hidden=cfg.model.hidden,
-        depth=cfg.model.depth,
-        init=cfg.model.init,
-        privileged_dim=privileged_dim,
-    ).to(device)
-    loss_module = make_loss(cfg.algo, actor, critic)
-    # without vmap: two plain critic calls (obs, next obs) cost half of the vmapped one on CPU
-    advantage = GAE(
-        gamma=cfg.algo.gamma,
-        lmbda=cfg.algo.lmbda,
-        value_network=critic,
-        average_gae=False,
-        deactivate_vmap=True,
-    )
-    optim = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr, eps=cfg.optim.eps)
+    saved = TrainState.load(cfg.resume, map_location=device) if cfg.resume else None
+    learner = build_learner(cfg, device)
+    env, actor, loss_module, optim = learner.env, learner.actor, learner.loss, learner.optim
 
     fpb = cfg.collector.frames_per_batch
     n_iters = max(1, math.ceil(cfg.collector.total_frames / fpb))
-    iteration, frames, wandb_id = 0, 0, None
-    schedule = LinearDecay(0, cfg.optim.lr, n_iters)
-    saved_iteration: int | None = None  # the last checkpoint on disk (divergence keeps it)
-    if payload is not None:
-        try:
-            loss_module.load_state_dict(payload["loss"])
-            optim.load_state_dict(payload["optimizer"])
-            iteration, frames = int(payload["iteration"]), int(payload["frames"])
-        except (KeyError, RuntimeError, ValueError, TypeError) as err:
-            msg = " ".join(str(err).split())[:300]
-            raise CheckpointError(
-                f"checkpoint {cfg.resume} does not match its config: {msg}"
-            ) from None
-        saved_iteration = iteration
-        wandb_id = payload.get("wandb_id")
-        n_old = math.ceil(int(payload["config"]["collector"]["total_frames"]) / fpb)
-        schedule = LinearDecay.from_checkpoint(payload, cfg.optim.lr, n_old)
-        schedule = schedule.extended(iteration, n_iters)  # continuous on a larger budget
-        truncate_csv(run_dir, frames)
+    iteration, frames = (saved.iteration, saved.frames) if saved is not None else (0, 0)
     if iteration >= n_iters:
         raise ConfigError(
             f"resume={cfg.resume!r} is invalid: that run already finished its {n_iters} iterations"
         )
+    schedule = LinearDecay(0, cfg.optim.lr, n_iters)
+    if saved is not None:
+        n_old = math.ceil(int(saved.config["collector"]["total_frames"]) / fpb)
+        schedule = saved.schedule(cfg.optim.lr, n_old).extended(iteration, n_iters)
 
     # compile: the loss (AOTAutograd compiles its backward with it) and, through the
     # Collector's own option, the policy; measured slower on CPU (docs/benchmarks.md)
@@ -145,31 +116,12 @@ def train(
         device=device,
         auto_register_policy_transforms=False,
     )
-    if payload is not None:
-        try:
-            _restore_streams(collector, env, payload)
-        except (KeyError, RuntimeError, ValueError, TypeError) as err:
-            collector.shutdown()
-            msg = " ".join(str(err).split())[:300]
-            raise CheckpointError(
-                f"checkpoint {cfg.resume} does not match its config: {msg}"
-            ) from None
-
     replay = ReplayBuffer(
         storage=LazyTensorStorage(fpb, device=device),
         sampler=SamplerWithoutReplacement(),
         batch_size=fpb // cfg.algo.num_minibatches,
     )
-    reuse = None
-    if cfg.algo.loss == "dwc" and cfg.algo.dwc.reuse:
-        from quadrl.objectives import BatchReuseBuffer
-
-        reuse = BatchReuseBuffer(
-            capacity=cfg.algo.dwc.reuse_capacity,
-            max_ratio_deviation=cfg.algo.dwc.reuse_max_deviation,
-            gamma=cfg.algo.gamma,
-            lmbda=cfg.algo.lmbda,
-        )
+    reuse = make_reuse_buffer(cfg.algo)
     evaluator = None
     if cfg.eval.convergence_every > 0:
         from quadrl.training.convergence import ConvergenceEvaluator
@@ -177,18 +129,28 @@ def train(
         evaluator = ConvergenceEvaluator(
             cfg.env, cfg.sas, cfg.eval.convergence_starts, cfg.eval.convergence_seed, device
         )
+    episodes = EpisodeWindow(cfg.env.num_envs)
+    saved_iteration: int | None = None  # the last checkpoint on disk (divergence keeps it)
+    if saved is not None:  # last before the first batch: nothing may draw after the RNGs
+        try:
+            saved.restore(learner=learner, collector=collector, episodes=episodes, reuse=reuse)
+        except (KeyError, RuntimeError, ValueError, TypeError) as err:
+            collector.shutdown()
+            msg = " ".join(str(err).split())[:300]
+            raise CheckpointError(
+                f"checkpoint {cfg.resume} does not match its config: {msg}"
+            ) from None
+        saved_iteration = iteration
+        truncate_csv(run_dir, frames)  # rows a killed run logged after its checkpoint
     logger = RunLogger(
         cfg.logger,
         run_dir,
         run_dir.name,
-        {**(config_container or {}), "variant": cfg.variant},
-        wandb_id,
+        {**config, "variant": cfg.variant},
+        saved.wandb_id if saved is not None else None,
     )
     ckpt_path = run_dir / CHECKPOINT_NAME
     history: list[dict[str, float]] = []
-    episodes = EpisodeWindow(cfg.env.num_envs)
-    if payload is not None:
-        episodes.returns, episodes.lengths, episodes.crashed = payload["episodes"]
     start_time, start_frames = time.perf_counter(), frames
     bar = tqdm(
         total=n_iters * fpb,
@@ -206,7 +168,13 @@ def train(
             if cfg.optim.anneal_lr:
                 for group in optim.param_groups:  # the floor: DISC l. 397
                     group["lr"] = max(cfg.optim.lr_min, schedule.lr(iteration))
-            stats = _update(cfg, batch, advantage, loss_module, optim, replay, reuse, loss_fn)
+            data, stats = compute_advantages(batch, learner, reuse)
+            sample, minibatch_size = minibatches(cfg.algo, data, batch.numel(), replay, reuse)
+            stats = ppo_epochs(cfg, sample, learner, loss_fn) | stats
+            stats["minibatch_size"] = float(minibatch_size)
+            # Eq. 12, once per iteration from the mean J_IS (a NaN is the guard's to stop)
+            if cfg.algo.loss == "dwc" and math.isfinite(stats.get("J_IS", math.nan)):
+                stats["alpha_is"] = float(loss_module.update_alpha_is(stats["J_IS"]))  # Eq. 12
             # before anything is logged or saved: a NaN must not replace the last good state
             check_finite(stats, loss_module, iteration + 1, ckpt_path, saved_iteration)
             iteration += 1
@@ -236,21 +204,18 @@ def train(
             if callback is not None and callback(stats, actor):
                 stop = True
             if iteration % cfg.checkpoint.every_iters == 0 or iteration == n_iters or stop:
-                payload = _payload(
-                    cfg,
-                    config_container,
-                    loss_module,
-                    optim,
-                    collector,
-                    env,
-                    actor,
-                    iteration,
-                    frames,
-                    logger.wandb_id,
-                    episodes,
-                )
-                payload["lr_schedule"] = schedule.state()
-                save_checkpoint(ckpt_path, payload)
+                TrainState.capture(
+                    config=config,
+                    variant=cfg.variant,
+                    iteration=iteration,
+                    frames=frames,
+                    learner=learner,
+                    collector=collector,
+                    schedule=schedule,
+                    episodes=episodes,
+                    reuse=reuse,
+                    wandb_id=logger.wandb_id,
+                ).save(ckpt_path)
                 saved_iteration = iteration
             if stop:
                 break
@@ -263,70 +228,100 @@ def train(
     )
 
 
-_LOSS_KEYS = (
-    keys.OBSERVATION,
-    keys.PRIVILEGED,  # asymmetric critic only (select is not strict)
-    "action",
-    "action_log_prob",
-    keys.LOG_PROB_DIMS,
-    "advantage",
-    "value_target",
-    "state_value",
-    ON_POLICY,
-    IS_TRACE,
-)
+def compute_advantages(
+    batch: TensorDictBase, learner: Learner, reuse: BatchReuseBuffer | None = None
+) -> tuple[TensorDictBase, dict[str, float]]:
+    """Advantages and value targets of one collected ``(N, T)`` batch, before the epochs.
 
+    Without reuse: TorchRL's GAE over each env's row, once per batch (DISC; not once per
+    epoch), with the critic that collected it. With DISC's batch reuse (``reuse``): the
+    batch joins the buffer, and the kept batches get theirs from truncated-IS GAE under the
+    current policy and critic (:meth:`BatchReuseBuffer.gather`, Algorithm 1 line 9).
 
-def _update(
-    cfg: TrainConfig, batch, advantage, loss_module, optim, replay, reuse=None, loss_fn=None
-) -> dict[str, float]:
-    """One iteration's PPO/DWC update on a collected ``(N, T)`` batch.
-
-    ``loss_fn`` computes the loss terms of a minibatch (default ``loss_module``; the
-    ``torch.compile`` d module with ``compile: true``).
-
-    With DISC's batch reuse (``reuse`` a :class:`BatchReuseBuffer`), every epoch still has
-    ``num_minibatches`` gradient steps; each minibatch holds ``frames_per_batch /
-    num_minibatches`` samples of this batch plus as many per kept old batch, drawn with
-    replacement (:class:`quadrl.objectives.reuse.ReuseSampler`, DISC l. 462-485).
+    Returns:
+        The samples flattened to ``(M,)`` (``M = N T`` without reuse) and their statistics
+        (``reused_batches``: old batches included, with reuse).
     """
-    extra: dict[str, float] = {}
-    sampler = None
     if reuse is None:
         with torch.no_grad():
-            advantage(batch)
-        data = batch.reshape(-1)
-    else:
-        from quadrl.objectives.reuse import ReuseSampler
+            learner.advantage(batch)
+        return batch.reshape(-1), {}
+    reuse.add(batch)
+    data = reuse.gather(learner.loss.actor_network, learner.loss.critic_network)
+    return data, {"reused_batches": float(len(data) // batch.numel() - 1)}
 
-        reuse.add(batch)
-        data = reuse.gather(loss_module.actor_network, loss_module.critic_network)
-        extra["reused_batches"] = float(len(data) // batch.numel() - 1)
-    loss_keys = _LOSS_KEYS if cfg.algo.dwc.is_weighted_advantage else _LOSS_KEYS[:-1]
+
+def loss_keys(algo: AlgoConfig) -> tuple:
+    """The keys the configured loss reads (``"is_trace"`` only for IS-weighted advantages)."""
+    return LOSS_KEYS if algo.dwc.is_weighted_advantage else LOSS_KEYS[:-1]
+
+
+def minibatches(
+    algo: AlgoConfig,
+    data: TensorDictBase,
+    frames: int,
+    replay: ReplayBuffer,
+    reuse: BatchReuseBuffer | None = None,
+) -> tuple[Callable[[], TensorDictBase], int]:
+    """A draw of one minibatch from :func:`compute_advantages`' ``data``, and its size.
+
+    Without reuse: ``frames / num_minibatches`` samples without replacement from ``replay``
+    (refilled with ``data``); with reuse, DISC's sampler: as many on-policy samples plus as
+    many per kept old batch, drawn with replacement
+    (:class:`quadrl.objectives.reuse.ReuseSampler`, DISC l. 462-485), so that every epoch
+    still has ``num_minibatches`` gradient steps.
+
+    Args:
+        algo: the algorithm config. data: ``(M,)`` samples. frames: the collected batch's
+            size ``N T``. replay: the loop's buffer. reuse: the reuse buffer, if any.
+    """
     # only what the losses read: indexing a minibatch out of every collected key costs more
-    data = data.select(*loss_keys, strict=False)
-    storage, rb_sampler, size = replay.storage, replay.sampler, replay.batch_size
+    data = data.select(*loss_keys(algo), strict=False)
     if reuse is not None:
-        sampler = ReuseSampler(data, batch.numel() // cfg.algo.num_minibatches)
-    else:
-        replay.empty()
-        replay.extend(data)
-        # the buffer's own storage and sampler, without the ReplayBuffer.sample wrapper
-        # (locks, transforms, prefetch): the same indices from the same RNG, a third of the
-        # per-call cost
-    minibatches = cfg.algo.num_minibatches
+        sampler = ReuseSampler(data, frames // algo.num_minibatches)
+        return sampler.sample, sampler.minibatch_size
+    replay.empty()
+    replay.extend(data)
+    # the buffer's own storage and sampler, without the ReplayBuffer.sample wrapper (locks,
+    # transforms, prefetch): the same indices from the same RNG, a third of the per-call cost
+    storage, rb_sampler, size = replay.storage, replay.sampler, replay.batch_size
+
+    def sample() -> TensorDictBase:
+        index, _info = rb_sampler.sample(storage, size)
+        return storage.get(index)
+
+    return sample, size
+
+
+def ppo_epochs(
+    cfg: TrainConfig,
+    sample: Callable[[], TensorDictBase],
+    learner: Learner,
+    loss_fn: Callable[[TensorDictBase], TensorDictBase] | None = None,
+) -> dict[str, float]:
+    """``num_epochs x num_minibatches`` gradient steps of the PPO/DWC loss.
+
+    Each step: a minibatch from ``sample``, the sum of the loss's ``loss_*`` terms, the
+    gradient clipped to ``optim.max_grad_norm``, one optimiser step.
+
+    Args:
+        cfg: the run's config. sample: :func:`minibatches`' draw. learner: the loss and
+            optimiser. loss_fn: computes the loss terms of a minibatch (default
+            ``learner.loss``; the ``torch.compile`` d module with ``compile: true``).
+
+    Returns:
+        The mean over the steps of every scalar the loss returns and of ``grad_norm`` (the
+        norm before clipping), and ``grad_steps``.
+    """
+    loss_module, optim = learner.loss, learner.optim
+    forward = loss_module if loss_fn is None else loss_fn
     sums: dict[str, Tensor] = {}
     steps = 0
     params = list(loss_module.parameters())
     max_norm = cfg.optim.max_grad_norm
     for _ in range(cfg.algo.num_epochs):
-        for _ in range(minibatches):
-            if sampler is not None:
-                minibatch = sampler.sample()
-            else:
-                index, _info = rb_sampler.sample(storage, size)
-                minibatch = storage.get(index)
-            out = (loss_module if loss_fn is None else loss_fn)(minibatch)
+        for _ in range(cfg.algo.num_minibatches):
+            out = forward(sample())
             loss = sum(v for k, v in out.items() if k.startswith("loss_"))
             optim.zero_grad(set_to_none=True)
             loss.backward()
@@ -340,13 +335,8 @@ def _update(
             for k, v in out.items():
                 if v.numel() == 1:
                     _accumulate(sums, k, v)
-    stats = _to_floats(sums, steps) | extra
+    stats = _to_floats(sums, steps)
     stats["grad_steps"] = float(steps)
-    stats["minibatch_size"] = float(
-        sampler.minibatch_size if sampler is not None else replay.batch_size
-    )
-    if cfg.algo.loss == "dwc" and math.isfinite(stats.get("J_IS", math.nan)):  # NaN: guard stops
-        stats["alpha_is"] = float(loss_module.update_alpha_is(stats["J_IS"]))  # Eq. 12
     return stats
 
 
@@ -367,95 +357,5 @@ def _to_floats(sums: dict[str, Tensor], steps: int) -> dict[str, float]:
     return dict(zip(names, values, strict=True))
 
 
-class EpisodeWindow:
-    """Statistics of the most recent ``size`` finished episodes.
-
-    Episodes of a batched env end in waves (all truncate together) with crashes trickling
-    in between, so a per-iteration mean swings between "all episodes" and "a few crashes";
-    a window over the last ``size`` episodes (default: one per env) gives a steady curve.
-    """
-
-    def __init__(self, size: int) -> None:
-        self.size = size
-        self.returns = torch.empty(0)
-        self.lengths = torch.empty(0)
-        self.crashed = torch.empty(0)
-
-    def add(self, batch) -> int:
-        done = batch.get(("next", "done")).squeeze(-1)
-        if not bool(done.any()):
-            return 0
-        # time-major order so that the window keeps the most recent episodes
-        done_t = done.transpose(0, 1)
-
-        def pick(key):
-            return batch.get(("next", key)).squeeze(-1).transpose(0, 1)[done_t].float().cpu()
-
-        self.returns = torch.cat((self.returns, pick("episode_reward")))[-self.size :]
-        self.lengths = torch.cat((self.lengths, pick("step_count")))[-self.size :]
-        self.crashed = torch.cat((self.crashed, pick("terminated")))[-self.size :]
-        return int(done.sum())
-
-    def stats(self) -> dict[str, float]:
-        if self.returns.numel() == 0:
-            return {}
-        return {
-            "return_mean": float(self.returns.mean()),
-            "episode_length_mean": float(self.lengths.mean()),
-            "crash_fraction": float(self.crashed.mean()),
-        }
-
-
-def _payload(
-    cfg,
-    config_container,
-    loss_module,
-    optim,
-    collector,
-    env,
-    actor,
-    iteration,
-    frames,
-    wandb_id,
-    episodes: EpisodeWindow,
-) -> dict[str, Any]:
-    base = env.base_env
-    return {
-        "config": config_container if config_container is not None else _asdict(cfg),
-        "variant": cfg.variant,
-        "loss": loss_module.state_dict(),
-        "actor": actor.state_dict(),
-        "optimizer": optim.state_dict(),
-        "iteration": iteration,
-        "frames": frames,
-        "wandb_id": wandb_id,
-        # streams needed to continue exactly where an uninterrupted run would
-        "carrier": collector._carrier.clone(),  # the envs' current (mid-episode) states
-        "env_transform": env.transform.state_dict(),
-        "env_params": {k: v.clone() for k, v in base._param_tensors.items()},
-        "env_rng": base._generator.get_state(),
-        "torch_rng": torch.get_rng_state(),
-        "episodes": (episodes.returns, episodes.lengths, episodes.crashed),
-        # plain-tensor copy of the observation normalisation (docs/training.md)
-        "obs_norm": observation_norm_state(env.transform),
-        "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None,
-    }
-
-
-def _restore_streams(collector, env, payload) -> None:
-    base = env.base_env
-    carrier: TensorDict = payload["carrier"]
-    collector._carrier.update(carrier.to(collector._carrier.device))
-    env.transform.load_state_dict(payload["env_transform"])
-    base._param_tensors.update({k: v.to(base.device) for k, v in payload["env_params"].items()})
-    base._refresh_coefficients()
-    base._generator.set_state(payload["env_rng"])
-    torch.set_rng_state(payload["torch_rng"])
-    if payload.get("cuda_rng") is not None and torch.cuda.is_available():
-        torch.cuda.set_rng_state_all(payload["cuda_rng"])
-
-
 def _asdict(cfg: TrainConfig) -> dict[str, Any]:
-    from omegaconf import OmegaConf
-
     return OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True)  # type: ignore[return-value]

@@ -42,7 +42,12 @@ class LinearDecay:
     def from_checkpoint(cls, payload: dict[str, Any] | None, lr: float, end: int) -> LinearDecay:
         """The schedule stored in a checkpoint, or the plain one (``lr`` over ``end``
         iterations) for a fresh run or a checkpoint written before schedules were stored."""
-        state = (payload or {}).get("lr_schedule")
+        return cls.from_state((payload or {}).get("lr_schedule"), lr, end)
+
+    @classmethod
+    def from_state(cls, state: list[float] | None, lr: float, end: int) -> LinearDecay:
+        """The schedule of :meth:`state`'s output, or the plain one (``lr`` over ``end``
+        iterations) where ``state`` is None."""
         if state is None:
             return cls(0, lr, end)
         return cls(int(state[0]), float(state[1]), int(state[2]))

@@ -39,17 +39,18 @@ def test_one_batch_gives_identical_losses_and_gradients_through_both_paths(
         f"algo={algo}", "collector.total_frames=2048", "algo.num_epochs=1", "algo.num_minibatches=1"
     )
     recorders: list[_GradRecorder] = []
-    import quadrl.training.loop as loop_mod
+    import quadrl.training.factory as factory
 
-    real_make_loss = loop_mod.make_loss
+    real_make_loss = factory.make_loss
 
     def recording_make_loss(*args, **kwargs):
         loss = real_make_loss(*args, **kwargs)
         recorders.append(_GradRecorder(loss))
         return loss
 
-    monkeypatch.setattr(loop_mod, "make_loss", recording_make_loss)
-    result = train(cfg, tmp_path / "loop", container)
+    with monkeypatch.context() as patch:  # the loop's loss only
+        patch.setattr(factory, "make_loss", recording_make_loss)
+        result = train(cfg, tmp_path / "loop", container)
     loop_row = result.history[-1]
 
     trainer = make_ppo_trainer(cfg)

@@ -48,8 +48,8 @@ def compose_cfg():
 
 
 # What the loop hands to its loss.
-# :func:`record_training` wraps two public seams of :mod:`quadrl.training.loop` (the
-# collector class and ``make_loss``) so that a test sees, per iteration, the batch as
+# :func:`record_training` wraps two public seams of the loop (the collector class of
+# :mod:`quadrl.training.loop` and :func:`quadrl.training.factory.make_loss`) so that a test sees, per iteration, the batch as
 # collected, a copy of the critic as it was when that batch arrived, and every tensordict the
 # loss module was called with (plus the loss module's ``alpha_IS`` at that call and what the
 # call returned). Tests then recompute the quantities the loop should have handed over from
@@ -113,7 +113,6 @@ def record_training(monkeypatch) -> Recording:
                 rec.critics.append(copy.deepcopy(rec.critic))
                 yield batch
 
-    monkeypatch.setattr(loop, "make_loss", recording_make_loss)
     monkeypatch.setattr(factory, "make_loss", recording_make_loss)
     monkeypatch.setattr(loop, "Collector", RecordingCollector)
     return rec

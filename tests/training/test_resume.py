@@ -82,10 +82,11 @@ def assert_same_run(full: Path, part: Path) -> None:
         "optimizer",
         "carrier",
         "env_transform",
-        "env_params",
-        "env_rng",
+        "env",  # the env's generator and per-env parameters
         "torch_rng",
         "episodes",
+        "reuse",
+        "lr_schedule",
     ):
         assert_same_state(f[key], p[key], key)
     assert csvs(full) == csvs(part)
@@ -106,7 +107,7 @@ def test_resumed_run_equals_the_uninterrupted_one(compose_cfg, tmp_path, algo):
     assert all(r["episodes"] >= typed.env.num_envs for r in full.history[3:])
     if algo == "ppo":
         assert any(r["crash_fraction"] > 0 for r in full.history[3:])
-    arms = load_checkpoint(tmp_path / "full")["env_params"]["arm_length"]
+    arms = load_checkpoint(tmp_path / "full")["env"]["params"]["arm_length"]
     assert len(set(arms.tolist())) == typed.env.num_envs  # drawn per env
     assert_same_run(tmp_path / "full", tmp_path / "part")
 
