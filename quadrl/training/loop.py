@@ -297,7 +297,7 @@ def ppo_epochs(
     cfg: TrainConfig,
     sample: Callable[[], TensorDictBase],
     learner: Learner,
-    loss_fn: Callable[[TensorDictBase], TensorDictBase] | None = None,
+    loss_fn: Callable[[TensorDictBase], Any] | None = None,
 ) -> dict[str, float]:
     """``num_epochs x num_minibatches`` gradient steps of the PPO/DWC loss.
 
@@ -314,7 +314,7 @@ def ppo_epochs(
         norm before clipping), and ``grad_steps``.
     """
     loss_module, optim = learner.loss, learner.optim
-    forward = loss_module if loss_fn is None else loss_fn
+    forward: Callable[[TensorDictBase], Any] = loss_module if loss_fn is None else loss_fn
     sums: dict[str, Tensor] = {}
     steps = 0
     params = list(loss_module.parameters())

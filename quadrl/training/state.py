@@ -207,7 +207,7 @@ class TrainState:
         missing = [k for k in needed if k not in payload]
         if missing:
             raise CheckpointError(f"checkpoint {source} cannot be resumed: it lacks {missing}")
-        values = {k: payload.get(k) for k in _FIELDS}
+        values: dict[str, Any] = {k: payload.get(k) for k in _FIELDS}
         if fmt == 1:  # the env's state and the episode window under their old names
             values["env"] = {"params": payload["env_params"], "generator": payload["env_rng"]}
             returns, lengths, crashed = payload["episodes"]

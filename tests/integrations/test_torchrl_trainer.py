@@ -162,3 +162,44 @@ def test_loop_only_options_are_refused(train_cfg, override, key):
     cfg, _ = train_cfg("algo=ppo_dwc", override)
     with pytest.raises(ConfigError, match=key):
         make_ppo_trainer(cfg)
+
+
+def test_both_paths_build_one_learner_for_history_and_an_asymmetric_critic(train_cfg, tmp_path):
+    # one builder (quadrl.training.factory.build_learner): options that change the
+    # networks' input sizes (a 3-frame observation history, the privileged critic input)
+    # build and train the same networks on both paths
+    cfg, container = train_cfg(
+        "algo=ppo_dwc_pd",
+        "env.history=3",
+        "env.privileged_critic=true",
+        "collector.total_frames=2048",
+        "algo.num_epochs=1",
+        "algo.num_minibatches=2",
+    )
+    result = train(cfg, tmp_path / "loop", container)
+    trainer = make_ppo_trainer(cfg)
+    trainer.train()
+    loop_state = torch.load(result.checkpoint, weights_only=False)["loss"]
+    state = trainer.loss_module.state_dict()
+    assert state.keys() == loop_state.keys()
+    for key, value in loop_state.items():
+        assert torch.equal(state[key], value), key
+
+
+def test_exact_resume_state_reads_its_previous_layout(train_cfg):
+    # before the env had a state_dict the hook stored env_params / env_rng
+    cfg, _ = train_cfg("algo=ppo_dwc_pd", "env.randomize_arm_length=[0.2,0.6]")
+    trainer = make_ppo_trainer(cfg)
+    hook = trainer._modules["quadrl_streams"]
+    saved = hook.state_dict()
+    base = trainer.collector.env.base_env
+    base.reset()  # new draws: the generator and the arm lengths move on
+    assert not torch.equal(base.state_dict()["generator"], saved["env"]["generator"])
+    env = saved["env"]
+    hook.load_state_dict(
+        {"carrier": saved["carrier"], "env_params": env["params"], "env_rng": env["generator"]}
+    )
+    now = base.state_dict()
+    assert torch.equal(now["generator"], env["generator"])
+    assert all(torch.equal(now["params"][k], v) for k, v in env["params"].items())
+    trainer.collector.shutdown()

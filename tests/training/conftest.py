@@ -49,11 +49,12 @@ def compose_cfg():
 
 # What the loop hands to its loss.
 # :func:`record_training` wraps two public seams of the loop (the collector class of
-# :mod:`quadrl.training.loop` and :func:`quadrl.training.factory.make_loss`) so that a test sees, per iteration, the batch as
-# collected, a copy of the critic as it was when that batch arrived, and every tensordict the
-# loss module was called with (plus the loss module's ``alpha_IS`` at that call and what the
-# call returned). Tests then recompute the quantities the loop should have handed over from
-# those references (TorchRL's GAE per env row, Eq. 12) and compare.
+# :mod:`quadrl.training.loop` and :func:`quadrl.training.factory.make_loss`) so that a test
+# sees, per iteration, the batch as collected, a copy of the critic as it was when that batch
+# arrived, and every tensordict the loss module was called with (plus the loss module's
+# ``alpha_IS`` at that call and what the call returned). Tests then recompute the quantities
+# the loop should have handed over from those references (TorchRL's GAE per env row, Eq. 12)
+# and compare.
 
 
 @dataclass

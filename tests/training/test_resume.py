@@ -72,8 +72,11 @@ def assert_same_run(full: Path, part: Path) -> None:
     f, p = load_checkpoint(full), load_checkpoint(part)
     # TorchRL's collector numbers trajectories from its own counter, which restarts with a
     # new collector; the ids label episodes for split_trajs (off here) and reach no loss
+    ids = ("collector", "traj_ids")
     for ckpt in (f, p):
-        ckpt["carrier"] = ckpt["carrier"].exclude(("collector", "traj_ids"))
+        ckpt["carrier"] = ckpt["carrier"].exclude(ids)
+        if ckpt["reuse"] is not None:  # the kept batches carry them too
+            ckpt["reuse"]["batches"] = [b.exclude(ids) for b in ckpt["reuse"]["batches"]]
     for key in (
         "iteration",
         "frames",
@@ -177,3 +180,45 @@ def test_killed_run_resumes_to_the_uninterrupted_result(compose_cfg, tiny, tmp_p
     typed, container, _ = prepare(compose_cfg(*overrides))
     train(typed, tmp_path / "uninterrupted", container)
     assert_same_run(tmp_path / "uninterrupted", run_dir)
+
+
+def test_batch_reuse_resumes_to_the_uninterrupted_run(compose_cfg, tmp_path):
+    # DISC's regime keeps old batches for the next iterations' minibatches (and normalises
+    # observations and rewards): the checkpoint carries the reuse buffer, so the resumed
+    # iterations train on the same old batches as the uninterrupted run
+    disc = [*RESUME, "algo=ppo_dwc", "regime=disc", "algo.num_minibatches=4"]
+    disc += ["env.num_envs=16", "collector.frames_per_batch=512"]  # after the regime's values
+    typed, container, _ = prepare(compose_cfg(*disc))
+    full = train(typed, tmp_path / "full", container)
+    assert full.history[-1]["reused_batches"] >= 3
+    train(typed, tmp_path / "part", container, max_iterations=3)
+    assert len(load_checkpoint(tmp_path / "part")["reuse"]["batches"]) == 3
+    resume = f"resume={tmp_path / 'part'}"
+    typed2, container2, run_dir = prepare(compose_cfg(*disc, resume), [resume])
+    rest = train(typed2, run_dir, container2)
+    assert [r["reused_batches"] for r in rest.history] == [
+        r["reused_batches"] for r in full.history[3:]
+    ]
+    assert_same_run(tmp_path / "full", tmp_path / "part")
+
+
+def test_a_format_1_checkpoint_resumes_as_before(compose_cfg, tmp_path):
+    # the layout before TrainState: env state as env_params / env_rng, the episode window
+    # as a tuple, no "format" entry; resuming from it gives the uninterrupted run
+    typed, container, _ = prepare(compose_cfg(*RESUME, "algo=ppo"))
+    train(typed, tmp_path / "full", container)
+    train(typed, tmp_path / "part", container, max_iterations=3)
+    ckpt = tmp_path / "part" / "checkpoint.pt"
+    payload = torch.load(ckpt, weights_only=False)
+    env = payload.pop("env")
+    payload["env_params"], payload["env_rng"] = env["params"], env["generator"]
+    episodes = payload["episodes"]
+    payload["episodes"] = (episodes["returns"], episodes["lengths"], episodes["crashed"])
+    for key in ("format", "reuse"):
+        del payload[key]
+    torch.save(payload, ckpt)
+    resume = f"resume={tmp_path / 'part'}"
+    typed2, container2, run_dir = prepare(compose_cfg(*RESUME, "algo=ppo", resume), [resume])
+    train(typed2, run_dir, container2)
+    assert load_checkpoint(ckpt)["format"] == 2  # rewritten in the current layout
+    assert_same_run(tmp_path / "full", tmp_path / "part")
