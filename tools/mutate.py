@@ -94,6 +94,7 @@ PID = "quadrl/controllers/pid.py"
 D = "quadrl/objectives/dwc.py"
 LOSS = "quadrl/objectives/loss.py"
 L = "quadrl/training/loop.py"
+S = "quadrl/training/state.py"
 CTL = "quadrl/evaluation/controllers.py"
 API = "quadrl/evaluation/api.py"
 RO = "quadrl/evaluation/rollout.py"
@@ -206,16 +207,16 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         "env-partial-reset-redraw",
         E,
-        "self._param_tensors[name] = draw if mask is None else torch.where(mask, draw, cur)",
-        "self._param_tensors[name] = draw",
+        "self._param_tensors[name] = value if mask is None else torch.where(mask, value, cur)",
+        "self._param_tensors[name] = value",
         ENV,
         "a partial reset redraws the airframe of envs still running",
     ),
     Mutant(
         "env-stale-coefficients",
         E,
-        "            self._refresh_coefficients()\n        if self.initial_attitude",
-        "        if self.initial_attitude",
+        "        self._refresh_coefficients()\n\n    def _sense(",
+        "\n    def _sense(",
         ENV,
         "randomised parameters drawn but the dynamics keep the old coefficients",
     ),
@@ -411,7 +412,7 @@ MUTANTS: tuple[Mutant, ...] = (
     # ---------------------------------------------------------------- training loop's update
     Mutant(
         "loop-gae-swap",
-        L,
+        "quadrl/training/factory.py",
         "gamma=cfg.algo.gamma,\n        lmbda=cfg.algo.lmbda,",
         "gamma=cfg.algo.lmbda,\n        lmbda=cfg.algo.gamma,",
         LOOP,
@@ -428,8 +429,10 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         "loop-gae-flat",
         L,
-        "            advantage(batch)\n        data = batch.reshape(-1)",
-        "            data = batch.reshape(-1)\n            advantage(data)",
+        "            learner.advantage(batch)\n        return batch.reshape(-1), {}",
+        "            data = batch.reshape(-1)\n"
+        "            learner.advantage(data)\n"
+        "        return data, {}",
         LOOP,
         "GAE over the flattened batch: episodes of different envs run into each other",
     ),
@@ -459,7 +462,7 @@ MUTANTS: tuple[Mutant, ...] = (
     ),
     Mutant(
         "loop-window-oldest",
-        L,
+        "quadrl/training/episodes.py",
         'torch.cat((self.returns, pick("episode_reward")))[-self.size :]',
         'torch.cat((self.returns, pick("episode_reward")))[: self.size]',
         LOOP,
@@ -467,40 +470,56 @@ MUTANTS: tuple[Mutant, ...] = (
     ),
     Mutant(
         "loop-resume-no-window",
-        L,
-        '        episodes.returns, episodes.lengths, episodes.crashed = payload["episodes"]\n',
-        "        pass\n",
+        S,
+        "        episodes.load_state_dict(self.episodes)\n",
+        "",
         LOOP,
         "resume forgets the episode window",
     ),
     Mutant(
         "loop-resume-no-env-rng",
-        L,
-        '    base._generator.set_state(payload["env_rng"])\n',
+        E,
+        "        self._generator.set_state(generator)\n",
         "",
-        LOOP,
+        ("tests/envs/test_env_state.py", *LOOP),
         "resume does not restore the env's generator",
     ),
     Mutant(
         "loop-resume-no-torch-rng",
-        L,
-        '    torch.set_rng_state(payload["torch_rng"])\n',
+        S,
+        "        torch.set_rng_state(self.torch_rng)\n",
         "",
         LOOP,
         "resume does not restore torch's RNG (policy sampling)",
     ),
     Mutant(
         "loop-resume-no-carrier",
-        L,
-        "    collector._carrier.update(carrier.to(collector._carrier.device))\n",
+        S,
+        "        load_collector_carrier(collector, self.carrier)\n",
         "",
         LOOP,
         "resume restarts every env from a reset instead of mid-episode",
     ),
     Mutant(
+        "loop-resume-no-reuse",
+        S,
+        "            reuse.load_state_dict(self.reuse)\n",
+        "            pass\n",
+        LOOP,
+        "resume forgets DISC's kept batches (batch reuse)",
+    ),
+    Mutant(
+        "env-state-no-params",
+        E,
+        "            self._param_tensors[name] = value.to(self.device, torch.float64).clone()\n",
+        "            pass\n",
+        ("tests/envs/test_env_state.py", *LOOP),
+        "a loaded env state keeps the env's own per-env airframes and models",
+    ),
+    Mutant(
         "loop-resume-no-truncate",
         L,
-        "        truncate_csv(run_dir, frames)\n",
+        "        truncate_csv(run_dir, frames)  # rows a killed run logged after its checkpoint\n",
         "",
         LOOP,
         "a killed run's rows logged after its checkpoint stay in the CSVs",
