@@ -487,7 +487,7 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         "loop-resume-no-torch-rng",
         S,
-        "        torch.set_rng_state(self.torch_rng)\n",
+        "        torch.set_rng_state(self.torch_rng.cpu())\n",
         "",
         LOOP,
         "resume does not restore torch's RNG (policy sampling)",

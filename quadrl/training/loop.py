@@ -38,7 +38,14 @@ from quadrl.training.state import TrainState
 from quadrl.training.threads import AUTO, apply_threads
 from quadrl.transforms.normalization import observation_norm_state
 
-__all__ = ["EpisodeWindow", "TrainResult", "resolve_device", "train"]
+__all__ = [
+    "TrainResult",
+    "compute_advantages",
+    "minibatches",
+    "ppo_epochs",
+    "resolve_device",
+    "train",
+]
 
 log = logging.getLogger(__name__)
 

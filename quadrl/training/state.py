@@ -180,9 +180,10 @@ class TrainState:
             if reuse is None:
                 raise ValueError("the checkpoint holds a batch-reuse buffer: algo.dwc.reuse is off")
             reuse.load_state_dict(self.reuse)
-        torch.set_rng_state(self.torch_rng)
+        # RNG states are CPU byte tensors; a checkpoint loaded onto a GPU moved them there
+        torch.set_rng_state(self.torch_rng.cpu())
         if self.cuda_rng is not None and torch.cuda.is_available():
-            torch.cuda.set_rng_state_all(self.cuda_rng)
+            torch.cuda.set_rng_state_all([s.cpu() for s in self.cuda_rng])
 
     def schedule(self, lr: float, end: int) -> LinearDecay:
         """The stored learning-rate schedule, or the plain decay of ``lr`` to 0 at the

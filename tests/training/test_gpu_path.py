@@ -60,3 +60,17 @@ def test_no_host_sync_in_env_step_policy_and_minibatch_update(cuda_device, compo
     base._step(bad)
     with pytest.raises(ValueError, match="NaN or inf"):
         base.check_actions()
+
+
+@pytest.mark.gpu
+def test_a_cuda_run_resumes_from_its_checkpoint(cuda_device, compose_cfg, tiny, tmp_path):
+    # the checkpoint is loaded onto the device: the RNG states, the env generator and the
+    # episode window must come back to the CPU where torch and the window need them
+    overrides = [*tiny, "algo=ppo_dwc_pd", "device=cuda", "env.episode_length_s=0.5"]
+    typed, container, _ = prepare(compose_cfg(*overrides))
+    train(typed, tmp_path, container, max_iterations=2)
+    resume = f"resume={tmp_path}"
+    typed2, container2, run_dir = prepare(compose_cfg(*overrides, resume), [resume])
+    rest = train(typed2, run_dir, container2)
+    assert [r["iteration"] for r in rest.history] == [3, 4]
+    assert all(r["episodes"] > 0 for r in rest.history)  # the window took new episodes

@@ -194,7 +194,7 @@ def test_episode_window_keeps_the_most_recent_episodes_in_time_order():
     # (3, 0) R=4, (3, 1) R=5. A window of 3 keeps the last three to end: 3, 4, 5.
     from tensordict import TensorDict
 
-    from quadrl.training.loop import EpisodeWindow
+    from quadrl.training.episodes import EpisodeWindow
 
     done = torch.zeros(2, 4, 1, dtype=torch.bool)
     reward = torch.zeros(2, 4, 1)
