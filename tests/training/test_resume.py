@@ -222,3 +222,20 @@ def test_a_format_1_checkpoint_resumes_as_before(compose_cfg, tmp_path):
     train(typed2, run_dir, container2)
     assert load_checkpoint(ckpt)["format"] == 2  # rewritten in the current layout
     assert_same_run(tmp_path / "full", tmp_path / "part")
+
+
+def test_the_episode_window_carries_episodes_from_before_the_resume(compose_cfg, tmp_path):
+    # 1 s = 50-step episodes, 32 steps per iteration: the first episodes end in iteration
+    # 2, the next ones in iteration 4, so iteration 3 (the first after a resume at 2) logs
+    # statistics of a window that holds only episodes finished before the resume
+    overrides = [*RESUME, "algo=ppo_dwc_pd", "env.episode_length_s=1.0"]
+    typed, container, _ = prepare(compose_cfg(*overrides))
+    full = train(typed, tmp_path / "full", container)
+    assert full.history[2]["episodes"] < typed.env.num_envs
+    assert "return_mean" in full.history[2]
+    train(typed, tmp_path / "part", container, max_iterations=2)
+    resume = f"resume={tmp_path / 'part'}"
+    typed2, container2, run_dir = prepare(compose_cfg(*overrides, resume), [resume])
+    rest = train(typed2, run_dir, container2)
+    assert rest.history[0]["return_mean"] == full.history[2]["return_mean"]
+    assert_same_run(tmp_path / "full", tmp_path / "part")
