@@ -199,8 +199,8 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         "env-obs-attitude",
         E,
-        "obs = torch.cat((error, rates), dim=-1).mul_(self._obs_scale)",
-        "obs = torch.cat((attitude, rates), dim=-1).mul_(self._obs_scale)",
+        "keys.OBSERVATION: torch.cat((error, rates), dim=-1).mul_(self._obs_scale)",
+        "keys.OBSERVATION: torch.cat((attitude, rates), dim=-1).mul_(self._obs_scale)",
         ENV,
         "the step's observation holds the attitude, not the error (reset's is right)",
     ),
@@ -231,8 +231,8 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         "env-no-saturation",
         E,
-        "throttle = action.clamp(0.0, 1.0)",
-        "throttle = action",
+        "command = action.clamp(0.0, 1.0)  # actuator saturation",
+        "command = action  # actuator saturation",
         ENV,
         "throttles outside [0, 1] applied as they are",
     ),
@@ -258,8 +258,8 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         "sas-fused-error-sign",
         E,
-        "error = tensordict.get(keys.ATTITUDE) - tensordict.get(keys.DESIRED_ATTITUDE)",
-        "error = tensordict.get(keys.DESIRED_ATTITUDE) - tensordict.get(keys.ATTITUDE)",
+        "error = attitude - tensordict.get(keys.DESIRED_ATTITUDE)",
+        "error = tensordict.get(keys.DESIRED_ATTITUDE) - attitude",
         SAS + ENV,
         "the env's fused SAS step with the error's sign flipped",
     ),
@@ -447,8 +447,8 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         "loop-no-grad-clip",
         L,
-        "clip_grad_norm_(params, cfg.optim.max_grad_norm)",
-        'clip_grad_norm_(params, float("inf"))',
+        "params, max_norm if max_norm is not None else math.inf",
+        "params, math.inf",
         LOOP,
         "optim.max_grad_norm ignored",
     ),
