@@ -17,7 +17,7 @@ from quadrl.training import loop
 PHASES = (
     ("collection (Collector rollout)", "collectors/_single.py", "rollout"),
     ("  env step + reset (TorchRL step_and_maybe_reset)", "envs/common.py", "step_and_maybe_reset"),
-    ("update (loop._update)", "quadrl/training/loop.py", "_update"),
+    ("update epochs (loop.ppo_epochs; not GAE)", "quadrl/training/loop.py", "ppo_epochs"),
     ("  GAE", "objectives/value/advantages.py", "forward"),
     ("  replay buffer sample", "replay_buffers/replay_buffers/base.py", "sample"),
     ("  loss forward (ClipPPOLoss)", "torchrl/objectives/ppo.py", "forward"),

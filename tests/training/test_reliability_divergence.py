@@ -29,26 +29,26 @@ FPB = 2048
 def _poison_at(monkeypatch, iteration: int, ckpt_path) -> dict[str, bytes]:
     """Make update number ``iteration`` (1-based) compute a NaN critic loss; returns the
     checkpoint's bytes as they were just before that update."""
-    real = loop._update
+    real = loop.ppo_epochs  # the update's gradient steps
     seen = {"n": 0}
     before: dict[str, bytes] = {}
 
-    def update(cfg, batch, advantage, loss_module, *args, **kwargs):
+    def update(cfg, sample, learner, *args, **kwargs):
         seen["n"] += 1
         if seen["n"] != iteration:
-            return real(cfg, batch, advantage, loss_module, *args, **kwargs)
+            return real(cfg, sample, learner, *args, **kwargs)
         before["checkpoint"] = ckpt_path.read_bytes() if ckpt_path.exists() else b""
 
         def nan_loss(module, inputs, out):
             out.set("loss_critic", out.get("loss_critic") * math.nan)
 
-        handle = loss_module.register_forward_hook(nan_loss)
+        handle = learner.loss.register_forward_hook(nan_loss)
         try:
-            return real(cfg, batch, advantage, loss_module, *args, **kwargs)
+            return real(cfg, sample, learner, *args, **kwargs)
         finally:
             handle.remove()
 
-    monkeypatch.setattr(loop, "_update", update)
+    monkeypatch.setattr(loop, "ppo_epochs", update)
     return before
 
 
