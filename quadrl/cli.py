@@ -13,6 +13,7 @@ before the script runs (composing the config, creating the output dir).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import os
 import sys
@@ -21,6 +22,7 @@ from contextlib import contextmanager
 from typing import Any, TypeVar
 
 from quadrl.errors import IO_EXIT_CODE, ConfigError, QuadrlError
+from quadrl.schema import did_you_mean
 
 T = TypeVar("T")
 MAX_EXIT = 125  # larger statuses mean "killed by a signal" to shells and schedulers
@@ -113,17 +115,13 @@ def _unparsable_override() -> str | None:
 
 def _unknown_key(cause: Any) -> str:
     """``KEY is not a config key (did you mean ...?)`` from an OmegaConf key error."""
-    import dataclasses
-
-    from quadrl.config import _nearest
-
     key = str(cause.full_key or cause.key)
     obj = cause.object_type
     valid: list[str] = []
     if obj is not None and dataclasses.is_dataclass(obj):
         prefix = key.rsplit(".", 1)[0] + "." if "." in key else ""
         valid = [prefix + f.name for f in dataclasses.fields(obj)]
-    return f"{key} is not a config key{_nearest(key, valid)}"
+    return f"{key} is not a config key{did_you_mean(key, valid)}"
 
 
 def hydra_failure(err: BaseException) -> ConfigError | OSError | QuadrlError | None:

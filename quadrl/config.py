@@ -10,7 +10,6 @@ naming the key. :func:`load_train_config` does the same for a stored run's confi
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import math
 import re
 from dataclasses import dataclass, field
@@ -24,7 +23,7 @@ from quadrl.dynamics.nonideal import NonidealParams, check_value
 from quadrl.dynamics.params import ANGLE_LIMIT_DEG, RATE_LIMIT_DEG, QuadrotorParams
 from quadrl.dynamics.randomization import parse_distribution
 from quadrl.errors import ConfigError
-from quadrl.schema import doc
+from quadrl.schema import did_you_mean, doc
 
 __all__ = [
     "ConfigError",
@@ -1119,13 +1118,6 @@ def _leaf_keys(node: Any, prefix: str = "") -> list[str]:
     return out
 
 
-def _nearest(key: str, valid: list[str]) -> str:
-    leaf = key.rsplit(".", 1)[-1]
-    same_leaf = [v for v in valid if v.rsplit(".", 1)[-1] == leaf]
-    close = same_leaf or difflib.get_close_matches(key, valid, n=1, cutoff=0.6)
-    return f" (did you mean {close[0]}?)" if close else ""
-
-
 def check_keys(cfg: DictConfig, schema: type) -> None:
     """Every key of ``cfg`` exists in ``schema`` and no schema key was removed.
 
@@ -1145,7 +1137,7 @@ def check_keys(cfg: DictConfig, schema: type) -> None:
             path = f"{prefix}{k}"
             if k not in ref_node:
                 bad = _leaf_keys(node._get_node(k), path + ".")[0]
-                raise ConfigError(f"{bad} is not a config key{_nearest(bad, valid)}")
+                raise ConfigError(f"{bad} is not a config key{did_you_mean(bad, valid)}")
             walk(node._get_node(k), ref_node._get_node(k), path + ".")
         for k in map(str, ref_node.keys()):
             if k not in node:

@@ -20,6 +20,7 @@ from typing import Any
 
 from hydra.experimental.callback import Callback
 
+from quadrl.cli import one_line
 from quadrl.errors import DivergenceError, RunDirError
 
 LOCK_NAME = ".lock"
@@ -132,8 +133,6 @@ def record_failure(
     rd: RunDir, err: BaseException, overrides: list[str] | None, **fields: Any
 ) -> None:
     """``FAILED`` (the one-line reason) and ``status.json`` in a held dir."""
-    from quadrl.cli import one_line
-
     status = "diverged" if isinstance(err, DivergenceError) else "failed"
     reason = one_line(err)
     (rd.path / FAILED_NAME).write_text(reason + "\n")

@@ -9,6 +9,7 @@ fails when a key lacks them or the committed page is stale.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 from collections.abc import Callable
 from dataclasses import MISSING, dataclass
 from typing import Any
@@ -61,3 +62,12 @@ def doc(
 def field_doc(f: dataclasses.Field) -> FieldDoc | None:
     """The :class:`FieldDoc` of a dataclass field, or None where it has none."""
     return f.metadata.get(DOC_KEY)
+
+
+def did_you_mean(key: str, valid: list[str]) -> str:
+    """`` (did you mean KEY?)`` for the valid key with the same last part, else the closest
+    spelling, else ``""``: the hint of an unknown config key's one-line error."""
+    leaf = key.rsplit(".", 1)[-1]
+    same_leaf = [v for v in valid if v.rsplit(".", 1)[-1] == leaf]
+    close = same_leaf or difflib.get_close_matches(key, valid, n=1, cutoff=0.6)
+    return f" (did you mean {close[0]}?)" if close else ""

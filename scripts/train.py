@@ -16,6 +16,7 @@ from omegaconf import DictConfig, open_dict
 
 from quadrl.cli import handle_errors, hydra_errors
 from quadrl.config import register_configs
+from quadrl.evaluation import end_of_training
 from quadrl.training.sweep import run_job
 
 register_configs()
@@ -34,10 +35,10 @@ def main(cfg: DictConfig) -> None:
             cfg.torch_threads = 1  # parallel jobs share the cores: one thread each
     overrides = list(hc.overrides.task)
     if multirun:  # a failed job is recorded in its dir and the sweep goes on
-        summary = run_job(cfg, run_dir, overrides)
+        summary = run_job(cfg, run_dir, overrides, evaluate=end_of_training)
     else:
         with handle_errors("train.py"):
-            summary = run_job(cfg, run_dir, overrides, isolate=False)
+            summary = run_job(cfg, run_dir, overrides, isolate=False, evaluate=end_of_training)
     if summary is None:
         return
     if summary["status"] == "skipped":

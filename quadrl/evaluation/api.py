@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING, Any
 
 from quadrl.config import ConfigError, EnvConfig
 from quadrl.controllers.laws import get_preset
+from quadrl.controllers.pid import PIDGains
 from quadrl.errors import CheckpointError
 from quadrl.evaluation.config import DTYPES, EvalAppConfig
 from quadrl.evaluation.controllers import (
@@ -21,6 +22,7 @@ from quadrl.evaluation.results import EvalResult, MetricOptions
 from quadrl.evaluation.rollout import evaluate
 from quadrl.evaluation.scenarios import get_scenario
 from quadrl.results.io import write_json
+from quadrl.training.checkpoint import load_policy
 
 if TYPE_CHECKING:
     from quadrl.training.checkpoint import LoadedPolicy
@@ -47,8 +49,6 @@ def build_controller(
     if name == "pd":
         return PDBaseline.from_sas(cfg.sas), cfg.env
     if name == "pid":
-        from quadrl.controllers.pid import PIDGains
-
         c = cfg.controller
         gains = None
         if c.k_p is not None and c.k_i is not None and c.k_d is not None:
@@ -57,8 +57,6 @@ def build_controller(
             except ValueError as err:
                 raise ConfigError(str(err)) from None
         return PIDBaseline(gains, c.integral_torque_limit), cfg.env
-    from quadrl.training.checkpoint import load_policy
-
     assert cfg.checkpoint is not None
     try:
         loaded = load_policy(cfg.checkpoint, cfg.device)
@@ -108,7 +106,7 @@ def write_outputs(result: EvalResult, out_dir: str | Path, plot: bool = True) ->
     length, all in ``out_dir``; returns the paths by kind."""
     paths = result.save(out_dir)
     if plot:
-        from quadrl import plotting
+        from quadrl import plotting  # optional: matplotlib on demand
 
         out = Path(out_dir)
         paths["attitude_response"] = plotting.plot_attitude_responses(
@@ -179,7 +177,7 @@ def end_of_training(
         },
     )
     if plot:
-        from quadrl.plotting import plot_attitude_responses
+        from quadrl.plotting import plot_attitude_responses  # optional: matplotlib on demand
 
         plot_attitude_responses(npz, run_dir / "attitude_response.png")
     logger.info("end-of-training evaluation written to %s", run_dir)

@@ -29,6 +29,7 @@ from quadrl.config import (
 from quadrl.evaluation.results import MetricOptions
 from quadrl.evaluation.scenarios import SCENARIOS, ScenarioConfig, ScenarioError, expand
 from quadrl.schema import doc
+from quadrl.training.checkpoint import resolve_checkpoint
 
 CONTROLLERS = ("policy", "pd", "pid")
 DTYPES = {"float64": torch.float64, "float32": torch.float32}
@@ -215,8 +216,6 @@ def validate(cfg: EvalAppConfig) -> None:
         ConfigError: a bad value.
         CheckpointNotFoundError: ``checkpoint=`` names no checkpoint.
     """
-    from quadrl.training.checkpoint import resolve_checkpoint
-
     name = cfg.controller.name
     if name not in CONTROLLERS:
         raise ConfigError(f"controller={name!r} is invalid: expected one of {CONTROLLERS}")

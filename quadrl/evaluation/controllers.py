@@ -24,6 +24,8 @@ from torchrl.envs import EnvBase
 
 from quadrl.config import EnvConfig, SasConfig
 from quadrl.controllers.laws import PDGains
+from quadrl.controllers.pd import PDController
+from quadrl.controllers.pid import DEFAULT_PID_GAINS, PIDController
 from quadrl.training.factory import make_base_env, make_env
 
 if TYPE_CHECKING:
@@ -81,8 +83,6 @@ class PDBaseline:
         return make_base_env(env_cfg, device, num_envs=num_envs, **kwargs)
 
     def make_policy(self, env: EnvBase) -> TensorDictModuleBase:
-        from quadrl.controllers.pd import PDController
-
         return PDController(self.gains, total_lift=_base_lift(env))
 
 
@@ -106,8 +106,6 @@ class PIDBaseline:
         return make_base_env(env_cfg, device, num_envs=num_envs, **kwargs)
 
     def make_policy(self, env: EnvBase) -> TensorDictModuleBase:
-        from quadrl.controllers.pid import DEFAULT_PID_GAINS, PIDController
-
         extra = {}
         if self.integral_torque_limit is not None:
             extra["integral_torque_limit"] = self.integral_torque_limit

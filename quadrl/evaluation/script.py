@@ -17,7 +17,11 @@ from omegaconf import DictConfig, OmegaConf
 
 from quadrl.config import flat_value
 from quadrl.errors import ConfigError, RunDirError
-from quadrl.evaluation.config import EvalAppConfig, to_eval_config
+from quadrl.evaluation.api import build_controller, write_outputs
+from quadrl.evaluation.config import DTYPES, EvalAppConfig, to_eval_config
+from quadrl.evaluation.report import format_table
+from quadrl.evaluation.rollout import evaluate
+from quadrl.results.io import write_json
 from quadrl.rundir import (
     FAILED_NAME,
     STATUS_NAME,
@@ -26,6 +30,7 @@ from quadrl.rundir import (
     remove_if_empty,
     write_status,
 )
+from quadrl.training.run import override_keys
 
 log = logging.getLogger(__name__)
 
@@ -48,8 +53,6 @@ def explicit_env_overrides(
     Raises:
         ConfigError: ``sas=`` / ``sas.*`` given with ``controller=policy``.
     """
-    from quadrl.training.run import override_keys
-
     keys = override_keys(overrides)
     if app.controller.name == "policy":
         bad = [k for k in keys if k == "sas" or k.startswith("sas.")]
@@ -72,11 +75,6 @@ def evaluate_into(cfg: DictConfig, out_dir: str | Path, overrides: list[str]) ->
     the dir is taken; a dir that already holds an evaluation is refused (RunDirError), and
     a command that fails before writing leaves no dir behind.
     """
-    from quadrl.evaluation.api import build_controller, write_outputs
-    from quadrl.evaluation.config import DTYPES
-    from quadrl.evaluation.report import format_table
-    from quadrl.evaluation.rollout import evaluate
-
     out_dir = Path(out_dir)
     rd = RunDir(out_dir, EVAL_ARTEFACTS)
     ours = False  # the dir was taken empty: a failure from here on is recorded in it
@@ -114,8 +112,6 @@ def evaluate_into(cfg: DictConfig, out_dir: str | Path, overrides: list[str]) ->
 
 
 def _record_overrides(summary: Path, overrides: list[str], env_overrides: dict[str, Any]) -> None:
-    from quadrl.results.io import write_json
-
     data = json.loads(summary.read_text())
     data["overrides"] = list(overrides)
     data["env_overrides"] = env_overrides

@@ -25,6 +25,8 @@ from torchrl.envs.transforms import VecNormV2
 from quadrl import keys
 from quadrl.export.spec import Affine, ControllerSpec, History, Mlp, Sas, Stage, observation_scale
 from quadrl.models import GaussianHead
+from quadrl.training.checkpoint import load_checkpoint, load_policy, resolve_checkpoint
+from quadrl.training.factory import make_env
 from quadrl.transforms import StabilityAugmentationTransform
 
 
@@ -192,9 +194,6 @@ def load_spec(path: str | Path) -> ControllerSpec:
     (running normalisation statistics), and reads the actor through
     :func:`quadrl.training.checkpoint.load_policy`.
     """
-    from quadrl.training.checkpoint import load_checkpoint, load_policy, resolve_checkpoint
-    from quadrl.training.factory import make_env
-
     ckpt = resolve_checkpoint(path)
     loaded = load_policy(ckpt)
     payload = load_checkpoint(ckpt)

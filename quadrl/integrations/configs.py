@@ -47,7 +47,10 @@ from torchrl.trainers.algorithms.configs.envs import EnvConfig as TorchRLEnvConf
 from torchrl.trainers.algorithms.configs.objectives import LossConfig
 
 from quadrl import config as qc
+from quadrl.controllers.laws import PRESETS
 from quadrl.envs import QuadrotorAttitudeEnv
+from quadrl.models import build_actor, build_critic
+from quadrl.training.factory import make_base_env, make_loss, make_sas, model_kwargs
 
 __all__ = [
     "QuadrotorActorConfig",
@@ -115,8 +118,6 @@ def make_quadrotor_env(
     device: str = "cpu", seed: int | None = None, **kwargs: Any
 ) -> QuadrotorAttitudeEnv:
     """The bare env from :class:`QuadrotorEnvConfig`'s fields (validated as ``env.*``)."""
-    from quadrl.training.factory import make_base_env
-
     extra = {k: kwargs.pop(k) for k in _ENV_EXTRA if k in kwargs}
     if extra.get("initial_attitude_deg") is not None:
         extra["initial_attitude_deg"] = list(extra["initial_attitude_deg"])
@@ -127,9 +128,6 @@ def make_quadrotor_env(
 def make_sas_transform(**kwargs: Any):
     """A :class:`~quadrl.transforms.StabilityAugmentationTransform`; the gains of the
     Table 3 preset ``name`` when ``k_p`` and ``k_d`` are not given."""
-    from quadrl.controllers.laws import PRESETS
-    from quadrl.training.factory import make_sas
-
     name = kwargs.get("name")
     if name == "none":
         raise qc.ConfigError(
@@ -147,16 +145,11 @@ def make_sas_transform(**kwargs: Any):
 
 def make_actor(env: Any, **kwargs: Any):
     """quadrl's Gaussian actor for ``env``'s (possibly SAS-transformed) action spec."""
-    from quadrl.models import build_actor
-    from quadrl.training.factory import model_kwargs
-
     return build_actor(env.action_spec, **model_kwargs(_validated(qc.ModelConfig, kwargs, "model")))
 
 
 def make_critic(**kwargs: Any):
     """quadrl's state-value network."""
-    from quadrl.models import build_critic
-
     m = _validated(qc.ModelConfig, kwargs, "model")
     return build_critic(hidden=m.hidden, depth=m.depth, init=m.init)
 
@@ -166,8 +159,6 @@ _DWC_PREFIX = "dwc_"
 
 def make_dwc_loss(actor_network: Any, critic_network: Any, **kwargs: Any):
     """:func:`quadrl.training.factory.make_loss` from :class:`DWCLossConfig`'s fields."""
-    from quadrl.training.factory import make_loss
-
     dwc = {k[len(_DWC_PREFIX) :]: kwargs.pop(k) for k in list(kwargs) if k.startswith(_DWC_PREFIX)}
     algo = _validated(qc.AlgoConfig, {**kwargs, "dwc": dwc}, "algo")
     return make_loss(algo, actor_network, critic_network)

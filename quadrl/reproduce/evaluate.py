@@ -17,10 +17,22 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from quadrl.config import EnvConfig
+from quadrl.config import EnvConfig, TrainConfig
+from quadrl.controllers.laws import get_preset
+from quadrl.evaluation.controllers import PDBaseline, PIDBaseline, PolicyController
+from quadrl.evaluation.rollout import evaluate
 from quadrl.evaluation.scenarios import ScenarioConfig
-from quadrl.reproduce.spec import NO_TRAJECTORIES, StudySpec
+from quadrl.reproduce.spec import BASELINES, NO_TRAJECTORIES, StudySpec
 from quadrl.reproduce.sweep import RunRecord
+from quadrl.results.io import (
+    PER_AXIS_METRICS,
+    PER_RUN_METRICS,
+    read_summary,
+    write_json,
+    write_metrics_csv,
+)
+from quadrl.results.stats import aggregate
+from quadrl.training.checkpoint import load_policy
 
 log = logging.getLogger(__name__)
 
@@ -55,9 +67,6 @@ def baseline_dir(eval_dir: Path, label: str) -> Path:
 
 
 def _baseline(label: str) -> Any:
-    from quadrl.controllers.laws import get_preset
-    from quadrl.evaluation.controllers import PDBaseline, PIDBaseline
-
     if label == "pid":
         return PIDBaseline()
     preset = label.removeprefix("pd-")
@@ -78,16 +87,10 @@ def run_task(
     """
     import torch
 
-    from quadrl.evaluation.controllers import PolicyController
-    from quadrl.evaluation.rollout import evaluate
-    from quadrl.results.io import write_json, write_metrics_csv
-
     torch.set_num_threads(1)
     t0 = time.perf_counter()
     try:
         if task.checkpoint is not None:
-            from quadrl.training.checkpoint import load_policy
-
             loaded = load_policy(task.checkpoint)
             controller: Any = PolicyController(loaded)
             env = loaded.config.env
@@ -115,8 +118,6 @@ def run_task(
 
 def eval_tasks(spec: StudySpec, runs: list[RunRecord]) -> list[EvalTask]:
     """A task per finished run and per baseline."""
-    from quadrl.reproduce.spec import BASELINES
-
     tasks = [
         EvalTask(r.variant, policy_dir(spec.eval_dir, r.variant, r.seed), r.seed, r.path)
         for r in runs
@@ -129,8 +130,6 @@ def eval_tasks(spec: StudySpec, runs: list[RunRecord]) -> list[EvalTask]:
 def env_of_runs(runs: list[RunRecord]) -> EnvConfig:
     """The airframe the runs were trained on (the first finished run's ``env``)."""
     from omegaconf import OmegaConf
-
-    from quadrl.config import TrainConfig
 
     for r in runs:
         if r.ok:
@@ -166,9 +165,6 @@ def evaluate_all(spec: StudySpec, runs: list[RunRecord]) -> list[dict[str, Any]]
 def combine_seeds(spec: StudySpec, runs: list[RunRecord]) -> None:
     """``<label>/seeds/<scenario>/summary.json``: the runs of every seed of a policy in one
     summary (each run record gains a ``"seed"``), its aggregate over all of them."""
-    from quadrl.results.io import PER_AXIS_METRICS, PER_RUN_METRICS, read_summary, write_json
-    from quadrl.results.stats import aggregate
-
     by_variant: dict[str, list[int]] = {}
     for r in runs:
         if r.ok:

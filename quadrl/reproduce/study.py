@@ -15,8 +15,21 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from quadrl.reproduce.claims import evaluate_claims
+from quadrl.reproduce.data import load_study
+from quadrl.reproduce.evaluate import evaluate_all
+from quadrl.reproduce.figures import make_figures
+from quadrl.reproduce.report import claims_text_table, write_report, write_summary
 from quadrl.reproduce.spec import StudySpec, make_spec
-from quadrl.reproduce.sweep import hydra_path
+from quadrl.reproduce.sweep import (
+    discover_runs,
+    hydra_path,
+    portable,
+    run_sweeps,
+    sweep_commands,
+    train_jobs,
+)
+from quadrl.results.io import write_json
 from quadrl.results.machine import machine_info
 
 log = logging.getLogger("quadrl.reproduce")
@@ -57,8 +70,6 @@ def run_study(
         StudyError: a new study would write into existing runs, or there is nothing to
             evaluate.
     """
-    from quadrl.reproduce.sweep import discover_runs, portable, run_sweeps, sweep_commands
-
     started = dt.datetime.now().astimezone()
     spec.study_dir.mkdir(parents=True, exist_ok=True)
     meta_path = spec.study_dir / "study.json"
@@ -106,12 +117,6 @@ def run_study(
             print(f"trained in {phases['train']:.0f} s; report with --skip-train")
             return 1 if any(s["returncode"] != 0 for s in sweeps) else 0
     load_after_train = _load()
-    from quadrl.reproduce.claims import evaluate_claims
-    from quadrl.reproduce.data import load_study
-    from quadrl.reproduce.evaluate import evaluate_all
-    from quadrl.reproduce.figures import make_figures
-    from quadrl.reproduce.report import claims_text_table, write_report, write_summary
-
     machine = machine_info(load=False)  # the load is reported per phase
     results = []
     problems = False
@@ -181,8 +186,6 @@ def run_study(
 
 
 def _not_started(spec: StudySpec, sweeps: list[dict[str, Any]]) -> int:
-    from quadrl.reproduce.sweep import train_jobs
-
     return len(train_jobs(spec)) - len(sweeps)
 
 
@@ -202,9 +205,6 @@ def _write_meta(
     started: dt.datetime,
     eval_tasks: list[dict[str, Any]],
 ) -> None:
-    from quadrl.reproduce.sweep import portable
-    from quadrl.results.io import write_json
-
     prev = json.loads(path.read_text()) if path.is_file() else {}
     if isinstance(phases.get("train"), str) and "phases" in prev:
         phases = dict(phases, train=prev["phases"].get("train", phases["train"]))

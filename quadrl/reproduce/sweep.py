@@ -14,6 +14,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from quadrl.config import TrainConfig
 from quadrl.reproduce.spec import VARIANTS, StudySpec
 
 log = logging.getLogger(__name__)
@@ -211,8 +212,6 @@ class RunRecord:
 def discover_runs(runs_dir: Path) -> list[RunRecord]:
     """Every run dir under ``runs_dir/<sweep>/`` (one holding a ``config.yaml``)."""
     from omegaconf import OmegaConf
-
-    from quadrl.config import TrainConfig
 
     out = []
     for cfg_path in sorted(Path(runs_dir).glob("*/*/config.yaml")):

@@ -21,6 +21,7 @@ from quadrl.results.io import read_summary, run_metric
 from quadrl.results.machine import machine_info
 from quadrl.results.stats import t_interval
 from quadrl.robust.spec import BASELINES, LAGS, PAPER_ARMS, RobustSpec
+from quadrl.robust.spec import scenarios as scenario_specs
 from quadrl.robust.study import Run
 
 LARGE_ARM = 0.9  # the paper's claim 3: RL beats the PID at L >= 0.9 m
@@ -200,7 +201,7 @@ def environment_line() -> str:
 def figures(spec: RobustSpec) -> list[Path]:
     """Robustness maps (arm length x rotor time constant, arm length x command delay) and
     the fraction settled against arm length; policies at their first seed."""
-    from quadrl.plotting import plot_param_map
+    from quadrl.plotting import plot_param_map  # optional: matplotlib on demand
 
     fig_dir = spec.out / "figures"
     labels = sorted(p.name for p in spec.eval_dir.iterdir()) if spec.eval_dir.is_dir() else []
@@ -216,8 +217,6 @@ def figures(spec: RobustSpec) -> list[Path]:
 
 def write_report(spec: RobustSpec, runs: list[Run], outcomes: list[dict[str, Any]]) -> Path:
     """``REPORT.md`` with the tables, the goals and what the study did not do."""
-    from quadrl.robust.spec import scenarios as scenario_specs
-
     names = list(scenario_specs(spec))
     data = collect(spec, names)
     figs = figures(spec)

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from quadrl.config import EnvConfig, ParamsConfig
+from quadrl.config import EnvConfig, ParamsConfig, register_configs, to_train_config
 from quadrl.dynamics.randomization import draw, parse_distribution
 from quadrl.evaluation.scenarios import ScenarioConfig, get_scenario, initial_attitudes
 
@@ -67,8 +67,6 @@ class RobustSpec:
 def robust_env() -> EnvConfig:
     """The ``env=robust`` preset as a typed config (composed from ``conf/``)."""
     from hydra import compose, initialize_config_dir
-
-    from quadrl.config import register_configs, to_train_config
 
     register_configs()
     conf = Path(__file__).resolve().parents[2] / "conf"

@@ -13,7 +13,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from quadrl.controllers.laws import get_preset
+from quadrl.evaluation.controllers import PDBaseline, PIDBaseline, PolicyController
+from quadrl.evaluation.rollout import evaluate
 from quadrl.robust.spec import BASELINES, VARIANTS, RobustSpec, scenarios
+from quadrl.training.checkpoint import load_policy
 
 log = logging.getLogger(__name__)
 ROOT = Path(__file__).resolve().parents[2]
@@ -91,12 +95,7 @@ def discover(spec: RobustSpec) -> list[Run]:
 
 
 def _controller(label: str, checkpoint: Path | None):
-    from quadrl.controllers.laws import get_preset
-    from quadrl.evaluation.controllers import PDBaseline, PIDBaseline, PolicyController
-
     if checkpoint is not None:
-        from quadrl.training.checkpoint import load_policy
-
         return PolicyController(load_policy(checkpoint))
     if label == "pid":
         return PIDBaseline()
@@ -109,8 +108,6 @@ def eval_phase(spec: RobustSpec, runs: list[Run]) -> list[dict[str, Any]]:
     ``eval/<label>/<seed or base>/<scenario>/summary.json``; errors are recorded, not
     raised."""
     import torch
-
-    from quadrl.evaluation.rollout import evaluate
 
     torch.set_num_threads(1)
     tasks: list[tuple[str, str, Path | None]] = [

@@ -18,6 +18,8 @@ from quadrl import keys
 from quadrl.config import TrainConfig
 from quadrl.errors import CheckpointError, CheckpointNotFoundError
 from quadrl.models import build_actor, input_dims
+from quadrl.training.factory import make_env, model_kwargs
+from quadrl.transforms.normalization import ObservationNormalizer
 
 CHECKPOINT_NAME = "checkpoint.pt"
 
@@ -130,8 +132,6 @@ class LoadedPolicy:
         self, num_envs: int, device: str | torch.device = "cpu", **kwargs: Any
     ) -> TransformedEnv:
         """An env with the same SAS as in training; ``kwargs`` go to ``make_base_env``."""
-        from quadrl.training.factory import make_env
-
         return make_env(
             self.config.env,
             self.config.sas,
@@ -157,8 +157,6 @@ def deterministic_policy(actor, obs_norm: dict[str, Any] | None = None) -> Tenso
     mean = TensorDictModule(nn.Identity(), in_keys=[keys.LOC], out_keys=["action"])
     if obs_norm is None:
         return TensorDictSequential(head, mean)
-    from quadrl.transforms.normalization import ObservationNormalizer
-
     norm = TensorDictModule(
         ObservationNormalizer.from_state(obs_norm),
         in_keys=[keys.OBSERVATION],
@@ -175,8 +173,6 @@ OBSERVATION_NORM = "observation_norm"
 
 def load_policy(path: str | Path, device: str | torch.device = "cpu") -> LoadedPolicy:
     """Load a training checkpoint (file or run dir) as a deterministic policy."""
-    from quadrl.training.factory import make_env, model_kwargs
-
     payload = load_checkpoint(path, map_location=device)
     cfg = config_from_checkpoint(payload)
     env = make_env(cfg.env, cfg.sas, "cpu", num_envs=1, track_returns=False, normalize=False)

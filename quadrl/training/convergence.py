@@ -17,6 +17,8 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from quadrl import keys
 from quadrl.config import EnvConfig, SasConfig
+from quadrl.training.checkpoint import deterministic_policy
+from quadrl.training.factory import make_env
 
 
 def fixed_starts(num: int, range_deg: float, seed: int) -> torch.Tensor:
@@ -54,8 +56,6 @@ class ConvergenceEvaluator:
         seed: int = 12345,
         device: str | torch.device = "cpu",
     ) -> None:
-        from quadrl.training.factory import make_env
-
         cfg = replace(env_cfg, randomize_arm_length=None, randomize=None, stagger_start=False)
         self.attitudes = fixed_starts(starts, env_cfg.init_attitude_range_deg, seed)
         self.env = make_env(
@@ -77,8 +77,6 @@ class ConvergenceEvaluator:
     def __call__(self, actor: Any, obs_norm: dict[str, Any] | None = None) -> dict[str, float]:
         """Evaluate ``actor`` (its mean), with the observation normalisation ``obs_norm``
         of the training env (see :func:`quadrl.training.checkpoint.deterministic_policy`)."""
-        from quadrl.training.checkpoint import deterministic_policy
-
         policy = deterministic_policy(actor, obs_norm)
         n = self.env.batch_size[0]
         alive = torch.ones(n, dtype=torch.bool, device=self.env.device)

@@ -26,7 +26,8 @@ from quadrl.controllers.laws import PDGains
 from quadrl.dynamics import NonidealParams, QuadrotorParams
 from quadrl.envs import QuadrotorAttitudeEnv
 from quadrl.models import build_actor, build_critic, input_dims
-from quadrl.objectives import BatchReuseBuffer
+from quadrl.objectives import BatchReuseBuffer, DimensionWiseClipPPOLoss
+from quadrl.objectives.ppo import ClipPPOLossWithDiagnostics
 from quadrl.transforms import StabilityAugmentationTransform
 from quadrl.transforms.normalization import ReturnScaling, observation_normalization
 
@@ -169,11 +170,7 @@ def make_loss(algo: AlgoConfig, actor, critic) -> LossModule:
         "clip_value": algo.clip_value,
     }
     if algo.loss == "clip":
-        from quadrl.objectives.ppo import ClipPPOLossWithDiagnostics
-
         return ClipPPOLossWithDiagnostics(actor, critic, clip_epsilon=algo.clip_epsilon, **common)
-    from quadrl.objectives import DimensionWiseClipPPOLoss
-
     d = algo.dwc
     return DimensionWiseClipPPOLoss(
         actor,

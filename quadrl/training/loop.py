@@ -29,6 +29,7 @@ from quadrl.errors import CheckpointError
 from quadrl.models import collection_policy
 from quadrl.objectives import LOSS_KEYS, BatchReuseBuffer, ReuseSampler
 from quadrl.training.checkpoint import CHECKPOINT_NAME
+from quadrl.training.convergence import ConvergenceEvaluator
 from quadrl.training.episodes import EpisodeWindow
 from quadrl.training.factory import Learner, build_learner, make_reuse_buffer
 from quadrl.training.guard import check_finite
@@ -131,8 +132,6 @@ def train(
     reuse = make_reuse_buffer(cfg.algo)
     evaluator = None
     if cfg.eval.convergence_every > 0:
-        from quadrl.training.convergence import ConvergenceEvaluator
-
         evaluator = ConvergenceEvaluator(
             cfg.env, cfg.sas, cfg.eval.convergence_starts, cfg.eval.convergence_seed, device
         )

@@ -13,6 +13,7 @@ import logging
 import math
 import os
 import shutil
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -260,7 +261,18 @@ def _start_fresh_in_partial(rd: RunDir, container: dict[str, Any]) -> None:
         (rd.path / name).unlink(missing_ok=True)
 
 
-def run(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = None) -> dict[str, Any]:
+EndOfTraining = Callable[..., str]
+"""``evaluate(policy, run_dir, plot=bool) -> report``: the evaluation a run ends with when
+``eval.enabled`` (the application passes :func:`quadrl.evaluation.end_of_training`;
+training itself does not import the evaluation layer above it)."""
+
+
+def run(
+    cfg: DictConfig,
+    run_dir: str | Path,
+    overrides: list[str] | None = None,
+    evaluate: EndOfTraining | None = None,
+) -> dict[str, Any]:
     """Train ``cfg`` into ``run_dir`` (or continue a run) and, if enabled, evaluate it.
 
     Args:
@@ -268,6 +280,8 @@ def run(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = None
         run_dir: Hydra's run dir; a ``resume=PATH`` run writes into PATH's dir instead, and
             ``run_dir`` is removed if it is empty.
         overrides: the command-line overrides, compared with a resumed run's config.
+        evaluate: the end-of-training evaluation, required when ``eval.enabled``
+            (``scripts/train.py`` passes :func:`quadrl.evaluation.end_of_training`).
 
     Returns:
         A summary (``status``: ``finished`` or ``skipped``, frames, timings, final return).
@@ -279,6 +293,11 @@ def run(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = None
     """
     run_dir = Path(run_dir)
     p = plan(cfg, run_dir, overrides)
+    if p.typed.eval.enabled and evaluate is None:
+        raise TypeError(
+            "run() with eval.enabled=true needs evaluate= (e.g. "
+            "quadrl.evaluation.end_of_training), or set eval.enabled=false"
+        )
     if p.run_dir.resolve() != run_dir.resolve():
         remove_if_empty(run_dir)  # Hydra made it; this command writes into the resumed run
     if p.mode == "skip":
@@ -299,10 +318,12 @@ def run(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = None
             p = plan(cfg, run_dir, overrides)
             if p.mode == "skip":
                 return {"status": "skipped", "variant": p.typed.variant, "run_dir": str(rd.path)}
-        return _train_in(rd, p, overrides)
+        return _train_in(rd, p, overrides, evaluate)
 
 
-def _train_in(rd: RunDir, p: Plan, overrides: list[str] | None) -> dict[str, Any]:
+def _train_in(
+    rd: RunDir, p: Plan, overrides: list[str] | None, evaluate: EndOfTraining | None
+) -> dict[str, Any]:
     typed, run_dir = p.typed, rd.path
     rd.attach_log("train.log")
     fields = {"variant": typed.variant, "seed": typed.seed, "overrides": list(overrides or [])}
@@ -332,9 +353,8 @@ def _train_in(rd: RunDir, p: Plan, overrides: list[str] | None) -> dict[str, Any
             "checkpoint": str(result.checkpoint),
         }
         if typed.eval.enabled:
-            from quadrl.evaluation import end_of_training
-
-            summary["evaluation"] = end_of_training(
+            assert evaluate is not None  # checked before any work
+            summary["evaluation"] = evaluate(
                 load_policy(result.checkpoint), run_dir, plot=typed.eval.plot
             )
         rd.write_json("train_summary.json", summary)

@@ -14,11 +14,15 @@ from omegaconf import DictConfig
 
 from quadrl.rundir import remove_if_empty
 from quadrl.sweeps import run_isolated
-from quadrl.training.run import RUN_ARTEFACTS, run
+from quadrl.training.run import RUN_ARTEFACTS, EndOfTraining, run
 
 
 def run_job(
-    cfg: DictConfig, run_dir: Path, overrides: list[str], isolate: bool = True
+    cfg: DictConfig,
+    run_dir: Path,
+    overrides: list[str],
+    isolate: bool = True,
+    evaluate: EndOfTraining | None = None,
 ) -> dict[str, Any] | None:
     """:func:`~quadrl.training.run.run` one job.
 
@@ -29,11 +33,14 @@ def run_job(
         isolate: a sweep job: record any failure in ``run_dir`` and return None instead of
             raising (:func:`~quadrl.sweeps.run_isolated`). Otherwise the error propagates,
             and ``run_dir`` is removed if the command failed before writing anything into it.
+        evaluate: the end-of-training evaluation (:func:`~quadrl.training.run.run`).
     """
     if isolate:
-        return run_isolated(lambda: run(cfg, run_dir, overrides), run_dir, overrides, RUN_ARTEFACTS)
+        return run_isolated(
+            lambda: run(cfg, run_dir, overrides, evaluate), run_dir, overrides, RUN_ARTEFACTS
+        )
     try:
-        return run(cfg, run_dir, overrides)
+        return run(cfg, run_dir, overrides, evaluate)
     except Exception:
         remove_if_empty(run_dir)
         raise

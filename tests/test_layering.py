@@ -1,0 +1,121 @@
+"""One-way layering (issue 11): the import graph of quadrl's subpackages has no cycle, the
+lower layers import no higher one, and no function-local import of quadrl is left except
+the commented optional ones (matplotlib on demand; torch-free plotting)."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1] / "quadrl"
+
+# lowest first; a package may import only packages listed before it (or itself)
+LAYERS = [
+    {"keys", "errors", "schema", "distributions", "results"},
+    {"dynamics", "cli"},
+    {"controllers", "rundir", "config"},
+    {"transforms", "sweeps"},
+    {"envs"},
+    {"models"},
+    {"objectives"},
+    {"training"},
+    {"evaluation", "plotting"},
+    {"gym", "export", "integrations", "reproduce", "config_docs"},
+    {"robust"},
+]
+RANK = {pkg: i for i, layer in enumerate(LAYERS) for pkg in layer}
+
+
+def _package(path: Path) -> str:
+    rel = path.relative_to(ROOT).with_suffix("")
+    return rel.parts[0] if rel.parts[0] != "__init__" else "_root"
+
+
+def _imports(path: Path):
+    """(target package, line, top-level?, type-checking only?, source line) of every
+    ``quadrl.*`` import in ``path``."""
+    text = path.read_text()
+    lines = text.splitlines()
+    tree = ast.parse(text)
+    top = {id(n) for n in tree.body}
+    checking = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+            checking |= {id(n) for n in ast.walk(node)}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module:
+            names = [node.module] + (
+                [f"{node.module}.{a.name}" for a in node.names] if node.module == "quadrl" else []
+            )
+        elif isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        else:
+            continue
+        for name in names:
+            parts = name.split(".")
+            if parts[0] == "quadrl" and len(parts) > 1:
+                yield (
+                    parts[1],
+                    node.lineno,
+                    id(node) in top,
+                    id(node) in checking,
+                    lines[node.lineno - 1],
+                )
+
+
+FILES = sorted(p for p in ROOT.rglob("*.py"))
+
+
+def test_every_package_has_a_layer():
+    packages = {_package(p) for p in FILES} - {"_root"}
+    assert packages <= set(RANK), sorted(packages - set(RANK))
+
+
+@pytest.mark.parametrize("path", FILES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_no_import_runs_up_a_layer(path):
+    pkg = _package(path)
+    if pkg == "_root":
+        return
+    for target, line, _top, checking, _src in _imports(path):
+        if target == pkg or checking or target not in RANK:
+            continue
+        assert RANK[target] <= RANK[pkg] or target == pkg, (
+            f"{path.relative_to(ROOT)}:{line}: {pkg} (layer {RANK[pkg]}) imports {target} "
+            f"(layer {RANK[target]})"
+        )
+
+
+@pytest.mark.parametrize("path", FILES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_no_function_local_import_except_commented_optional_ones(path):
+    if path.name == "__init__.py":
+        return  # packages re-export lazily (module __getattr__) to keep imports light
+    for target, line, top, checking, src in _imports(path):
+        if top or checking:
+            continue
+        assert "optional" in src or "torch-free" in src or "torch" in _comment_above(path, line), (
+            f"{path.relative_to(ROOT)}:{line}: function-local import of quadrl.{target}"
+        )
+
+
+def _comment_above(path: Path, line: int) -> str:
+    lines = path.read_text().splitlines()
+    above = []
+    i = line - 2
+    while i >= 0 and lines[i].strip().startswith("#"):
+        above.append(lines[i])
+        i -= 1
+    return " ".join(above)
+
+
+def test_layers_have_no_cycle_between_same_layer_packages():
+    # packages sharing a layer must not import each other both ways
+    edges = set()
+    for path in FILES:
+        pkg = _package(path)
+        for target, _line, top, checking, _src in _imports(path):
+            if target != pkg and top and not checking:
+                edges.add((pkg, target))
+    both = {tuple(sorted(e)) for e in edges if (e[1], e[0]) in edges}
+    assert not both, sorted(both)
