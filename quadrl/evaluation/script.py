@@ -17,7 +17,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from quadrl.config import flat_value
 from quadrl.errors import ConfigError, RunDirError
-from quadrl.evaluation.api import build_controller, write_outputs
+from quadrl.evaluation import api
 from quadrl.evaluation.config import DTYPES, EvalAppConfig, to_eval_config
 from quadrl.evaluation.report import format_table
 from quadrl.evaluation.rollout import evaluate
@@ -81,7 +81,7 @@ def evaluate_into(cfg: DictConfig, out_dir: str | Path, overrides: list[str]) ->
     try:
         app = to_eval_config(cfg)
         env_overrides = explicit_env_overrides(cfg, app, overrides)
-        controller, env_cfg = build_controller(app, env_overrides)
+        controller, env_cfg = api.build_controller(app, env_overrides)
         rd.acquire()
         existing = rd.existing()
         if existing:
@@ -94,7 +94,7 @@ def evaluate_into(cfg: DictConfig, out_dir: str | Path, overrides: list[str]) ->
         result = evaluate(
             controller, app.scenario, env_cfg, app.device, app.metrics.options(), DTYPES[app.dtype]
         )
-        paths = write_outputs(result, out_dir, plot=app.plot)
+        paths = api.write_outputs(result, out_dir, plot=app.plot)
         _record_overrides(paths["summary"], overrides, env_overrides)
         (out_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
         write_status(rd, "finished", overrides=list(overrides), **_status_fields(result))
