@@ -73,3 +73,12 @@ def test_env_default_file_holds_nothing():
     assert yaml.safe_load((CONF / "env" / "default.yaml").read_text()) == {}
     composed = OmegaConf.to_container(_compose(["algo=ppo"]).env)
     assert composed == OmegaConf.to_container(OmegaConf.structured(TrainConfig).env)
+
+
+def test_metrics_config_defaults_are_the_metric_options_defaults():
+    from quadrl.evaluation.config import MetricsConfig
+    from quadrl.evaluation.results import MetricOptions
+
+    assert MetricsConfig().options() == MetricOptions()
+    names = {f.name for f in dataclasses.fields(MetricOptions)}
+    assert names == {f.name for f in dataclasses.fields(MetricsConfig)}

@@ -10,6 +10,7 @@ after every check, so that bad input fails before any work.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -75,40 +76,44 @@ class ControllerConfig:
     )
 
 
+_METRIC_DEFAULTS = {f.name: f.default for f in dataclasses.fields(MetricOptions)}
+
+
 @dataclass
 class MetricsConfig:
-    """Metric settings, passed to :class:`~quadrl.evaluation.results.MetricOptions`."""
+    """Metric settings, passed to :class:`~quadrl.evaluation.results.MetricOptions`, whose
+    defaults and checks these are (one source); this class adds the config's documentation."""
 
     band_deg: float = doc(
-        1.0,
+        _METRIC_DEFAULTS["band_deg"],
         help="settling band half-width; also the least initial error for overshoot and rise",
         unit="deg",
         valid="> 0",
         source="decision 26",
     )
     settling_hold_s: float = doc(
-        1.0,
+        _METRIC_DEFAULTS["settling_hold_s"],
         help="a run counts as settled only if it then stays in the band this long before the end",
         unit="s",
         valid=">= 0",
         source="decision 26",
     )
     steady_state_window_s: float = doc(
-        2.0,
+        _METRIC_DEFAULTS["steady_state_window_s"],
         help="the steady-state MAE is the mean |error| over this final stretch of the run",
         unit="s",
         valid="> 0, <= scenario.duration_s",
         source="decision 26",
     )
     rise_low: float = doc(
-        0.1,
+        _METRIC_DEFAULTS["rise_low"],
         help="rise time starts when the normalised response reaches this",
         unit="fraction",
         valid="0 <= rise_low < rise_high",
         source="decision 26",
     )
     rise_high: float = doc(
-        0.9,
+        _METRIC_DEFAULTS["rise_high"],
         help="rise time ends when the normalised response reaches this",
         unit="fraction",
         valid="rise_low < rise_high <= 1",
@@ -116,13 +121,7 @@ class MetricsConfig:
     )
 
     def options(self) -> MetricOptions:
-        return MetricOptions(
-            band_deg=self.band_deg,
-            settling_hold_s=self.settling_hold_s,
-            steady_state_window_s=self.steady_state_window_s,
-            rise_low=self.rise_low,
-            rise_high=self.rise_high,
-        )
+        return MetricOptions(**{name: getattr(self, name) for name in _METRIC_DEFAULTS})
 
 
 @dataclass
