@@ -81,7 +81,7 @@ def test_no_import_runs_up_a_layer(path):
     for target, line, _top, checking, _src in _imports(path):
         if target == pkg or checking or target not in RANK:
             continue
-        assert RANK[target] <= RANK[pkg] or target == pkg, (
+        assert RANK[target] <= RANK[pkg], (
             f"{path.relative_to(ROOT)}:{line}: {pkg} (layer {RANK[pkg]}) imports {target} "
             f"(layer {RANK[target]})"
         )

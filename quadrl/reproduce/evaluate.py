@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from quadrl.config import EnvConfig, TrainConfig
+from quadrl.config import EnvConfig, load_train_config
 from quadrl.controllers.laws import get_preset
 from quadrl.evaluation.controllers import PDBaseline, PIDBaseline, PolicyController
 from quadrl.evaluation.rollout import evaluate
@@ -129,16 +129,9 @@ def eval_tasks(spec: StudySpec, runs: list[RunRecord]) -> list[EvalTask]:
 
 def env_of_runs(runs: list[RunRecord]) -> EnvConfig:
     """The airframe the runs were trained on (the first finished run's ``env``)."""
-    from omegaconf import OmegaConf
-
     for r in runs:
         if r.ok:
-            merged = OmegaConf.merge(
-                OmegaConf.structured(TrainConfig), OmegaConf.load(r.path / "config.yaml")
-            )
-            cfg = OmegaConf.to_object(merged)
-            assert isinstance(cfg, TrainConfig)
-            return cfg.env
+            return load_train_config(r.path).env
     return EnvConfig()
 
 

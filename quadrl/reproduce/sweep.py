@@ -14,7 +14,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from quadrl.config import TrainConfig
+from quadrl.config import load_train_config
 from quadrl.reproduce.spec import VARIANTS, StudySpec
 
 log = logging.getLogger(__name__)
@@ -211,14 +211,10 @@ class RunRecord:
 
 def discover_runs(runs_dir: Path) -> list[RunRecord]:
     """Every run dir under ``runs_dir/<sweep>/`` (one holding a ``config.yaml``)."""
-    from omegaconf import OmegaConf
-
     out = []
     for cfg_path in sorted(Path(runs_dir).glob("*/*/config.yaml")):
         run = cfg_path.parent
-        merged = OmegaConf.merge(OmegaConf.structured(TrainConfig), OmegaConf.load(cfg_path))
-        cfg = OmegaConf.to_object(merged)
-        assert isinstance(cfg, TrainConfig)
+        cfg = load_train_config(cfg_path)
         reason = ""
         if (run / "FAILED").is_file():
             lines = (run / "FAILED").read_text().strip().splitlines()

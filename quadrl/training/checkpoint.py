@@ -9,13 +9,12 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from omegaconf import OmegaConf
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 from torchrl.envs import TransformedEnv
 
 from quadrl import keys
-from quadrl.config import TrainConfig
+from quadrl.config import TrainConfig, load_train_config
 from quadrl.errors import CheckpointError, CheckpointNotFoundError
 from quadrl.models import build_actor, input_dims
 from quadrl.training.factory import make_env, model_kwargs
@@ -99,13 +98,10 @@ def check_format(payload: dict[str, Any], source: str | Path) -> int:
 def config_from_checkpoint(payload: dict[str, Any]) -> TrainConfig:
     """The run's typed config; a config this version cannot load raises CheckpointError."""
     try:
-        merged = OmegaConf.merge(OmegaConf.structured(TrainConfig), payload["config"])
-        obj = OmegaConf.to_object(merged)
+        return load_train_config(dict(payload["config"]))
     except Exception as err:
         detail = " ".join(str(err).split())[:300]
         raise CheckpointError(f"the checkpoint's config cannot be loaded: {detail}") from None
-    assert isinstance(obj, TrainConfig)
-    return obj
 
 
 @dataclass
