@@ -31,7 +31,7 @@ register_eval_configs()
 @hydra_errors("eval.py")
 @hydra.main(version_base="1.3", config_path="../conf", config_name="eval")
 def main(cfg: DictConfig) -> None:
-    from quadrl.evaluation.script import EVAL_ARTEFACTS, evaluate_into
+    from quadrl.apps.evaluate import EVAL_ARTEFACTS, evaluate_into
     from quadrl.sweeps import run_isolated
 
     hc = HydraConfig.get()

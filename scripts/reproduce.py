@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import sys
 
-from quadrl.reproduce.study import main
+from quadrl.apps.reproduce.study import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -12,9 +12,9 @@ import argparse
 import logging
 from pathlib import Path
 
-from quadrl.robust.report import write_report
-from quadrl.robust.spec import VARIANTS, RobustSpec
-from quadrl.robust.study import discover, eval_phase, train_phase
+from quadrl.apps.robust.report import write_report
+from quadrl.apps.robust.spec import VARIANTS, RobustSpec
+from quadrl.apps.robust.study import discover, eval_phase, train_phase
 
 
 def main() -> None:

@@ -1,6 +1,7 @@
 """One-way layering (issue 11): the import graph of quadrl's subpackages has no cycle, the
-lower layers import no higher one, and no function-local import of quadrl is left except
-the commented optional ones (matplotlib on demand; torch-free plotting)."""
+lower layers import no higher one, the applications (``quadrl.apps``) sit on top and no
+library package imports them, and no function-local import of quadrl is left except the
+commented optional ones (matplotlib on demand; torch-free plotting)."""
 
 from __future__ import annotations
 
@@ -22,15 +23,24 @@ LAYERS = [
     {"objectives"},
     {"training"},
     {"evaluation", "plotting"},
-    {"gym", "export", "integrations", "reproduce", "config_docs"},
-    {"robust"},
+    {"gym", "export", "integrations", "config_docs"},
+    # the applications: each app of quadrl.apps is a package of its own here
+    {"apps.evaluate", "apps.reproduce"},
+    {"apps.robust"},
 ]
 RANK = {pkg: i for i, layer in enumerate(LAYERS) for pkg in layer}
 
 
 def _package(path: Path) -> str:
-    rel = path.relative_to(ROOT).with_suffix("")
-    return rel.parts[0] if rel.parts[0] != "__init__" else "_root"
+    parts = path.relative_to(ROOT).with_suffix("").parts
+    if parts[0] == "apps":
+        return "_root" if parts[1] == "__init__" else f"apps.{parts[1]}"
+    return parts[0] if parts[0] != "__init__" else "_root"
+
+
+def _target(parts: list[str]) -> str:
+    """The package of ``quadrl.<parts[1]>...`` in :data:`LAYERS` (apps by app)."""
+    return f"apps.{parts[2]}" if parts[1] == "apps" and len(parts) > 2 else parts[1]
 
 
 def _imports(path: Path):
@@ -47,7 +57,9 @@ def _imports(path: Path):
     for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom) and node.module:
             names = [node.module] + (
-                [f"{node.module}.{a.name}" for a in node.names] if node.module == "quadrl" else []
+                [f"{node.module}.{a.name}" for a in node.names]
+                if node.module in ("quadrl", "quadrl.apps")
+                else []
             )
         elif isinstance(node, ast.Import):
             names = [a.name for a in node.names]
@@ -55,9 +67,9 @@ def _imports(path: Path):
             continue
         for name in names:
             parts = name.split(".")
-            if parts[0] == "quadrl" and len(parts) > 1:
+            if parts[0] == "quadrl" and len(parts) > 1 and name != "quadrl.apps":
                 yield (
-                    parts[1],
+                    _target(parts),
                     node.lineno,
                     id(node) in top,
                     id(node) in checking,
@@ -85,6 +97,21 @@ def test_no_import_runs_up_a_layer(path):
             f"{path.relative_to(ROOT)}:{line}: {pkg} (layer {RANK[pkg]}) imports {target} "
             f"(layer {RANK[target]})"
         )
+
+
+def test_the_applications_are_the_top_layer_and_no_library_module_imports_them():
+    apps = {pkg for pkg in RANK if pkg.startswith("apps.")}
+    assert apps == {_package(p) for p in FILES if p.relative_to(ROOT).parts[0] == "apps"} - {
+        "_root"
+    }
+    assert min(RANK[a] for a in apps) > max(RANK[p] for p in RANK if p not in apps)
+    for path in FILES:
+        if _package(path).startswith("apps.") or path.parent.name == "apps":
+            continue
+        for target, line, _top, _checking, _src in _imports(path):
+            assert not target.startswith("apps"), (
+                f"{path.relative_to(ROOT)}:{line}: the library imports quadrl.{target}"
+            )
 
 
 @pytest.mark.parametrize("path", FILES, ids=lambda p: str(p.relative_to(ROOT)))

@@ -44,12 +44,12 @@ DEFINITIONS = {
 # consumer module -> {attribute the consumer reaches a definition through: defining module}
 CONSUMERS = {
     "quadrl.evaluation.results": {"m": "quadrl.results.metrics", "aggregate": None},
-    "quadrl.reproduce.data": {"metrics": "quadrl.results.metrics"},
-    "quadrl.reproduce.evaluate": {},
-    "quadrl.reproduce.stats": {"t_interval": None, "Interval": None},
-    "quadrl.reproduce.report": {"md_table": None, "write_json": None},
-    "quadrl.reproduce.study": {"machine_info": None},
-    "quadrl.robust.report": {"t_interval": None, "machine_info": None},
+    "quadrl.apps.reproduce.data": {"metrics": "quadrl.results.metrics"},
+    "quadrl.apps.reproduce.evaluate": {},
+    "quadrl.apps.reproduce.stats": {"t_interval": None, "Interval": None},
+    "quadrl.apps.reproduce.report": {"md_table": None, "write_json": None},
+    "quadrl.apps.reproduce.study": {"machine_info": None},
+    "quadrl.apps.robust.report": {"t_interval": None, "machine_info": None},
     "benchmarks.threshold": {"metrics": "quadrl.results.metrics"},
     "benchmarks.train": {"md_table": None, "machine_line": None},
     "benchmarks.env": {"md_table": None, "machine_info": None, "machine_line": None},

@@ -16,9 +16,9 @@ import pytest
 from hydra import compose, initialize_config_dir
 
 import quadrl.evaluation.api as api
+from quadrl.apps.evaluate import EVAL_ARTEFACTS, evaluate_into
 from quadrl.errors import RunDirError
 from quadrl.evaluation.config import register_eval_configs
-from quadrl.evaluation.script import EVAL_ARTEFACTS, evaluate_into
 from quadrl.sweeps import run_isolated, write_summary
 
 ROOT = Path(__file__).resolve().parents[2]

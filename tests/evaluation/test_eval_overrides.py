@@ -9,9 +9,9 @@ from pathlib import Path
 import pytest
 from hydra import compose, initialize_config_dir
 
+from quadrl.apps.evaluate import evaluate_into
 from quadrl.errors import ConfigError, RunDirError
 from quadrl.evaluation.config import eval_label, register_eval_configs, to_eval_config
-from quadrl.evaluation.script import evaluate_into
 
 CONF = str(Path(__file__).resolve().parents[2] / "conf")
 

@@ -15,13 +15,13 @@ import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
+from quadrl.apps.reproduce.evaluate import baseline_dir, combine_seeds, policy_dir
+from quadrl.apps.reproduce.spec import NO_TRAJECTORIES, VARIANTS, StudySpec, make_spec
+from quadrl.apps.reproduce.sweep import discover_runs
 from quadrl.config import AlgoConfig, DwcConfig, SasConfig, TrainConfig
 from quadrl.controllers.laws import get_preset
 from quadrl.evaluation.results import EvalResult, compute_metrics
 from quadrl.evaluation.scenarios import expand
-from quadrl.reproduce.evaluate import baseline_dir, combine_seeds, policy_dir
-from quadrl.reproduce.spec import NO_TRAJECTORIES, VARIANTS, StudySpec, make_spec
-from quadrl.reproduce.sweep import discover_runs
 from quadrl.results.io import Trajectories, write_json, write_metrics_csv
 
 FPB, ITERS, SEEDS = 32_768, 100, 3

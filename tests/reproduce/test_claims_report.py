@@ -7,12 +7,12 @@ import json
 import numpy as np
 import pytest
 
-from quadrl.reproduce.claims import evaluate_claims
-from quadrl.reproduce.data import load_study
-from quadrl.reproduce.figures import make_figures
-from quadrl.reproduce.report import claims_text_table, write_report
-from quadrl.reproduce.spec import VARIANTS
-from quadrl.reproduce.sweep import discover_runs
+from quadrl.apps.reproduce.claims import evaluate_claims
+from quadrl.apps.reproduce.data import load_study
+from quadrl.apps.reproduce.figures import make_figures
+from quadrl.apps.reproduce.report import claims_text_table, write_report
+from quadrl.apps.reproduce.spec import VARIANTS
+from quadrl.apps.reproduce.sweep import discover_runs
 
 
 @pytest.fixture(scope="module")
@@ -63,8 +63,8 @@ def test_every_claim_gets_the_designed_verdict(study, expected_verdicts):
 
 
 def test_penalised_scores_count_a_crash_as_the_envelope_limit(study):
+    from quadrl.apps.reproduce.data import penalised_scores
     from quadrl.evaluation.results import EvalResult, compute_metrics
-    from quadrl.reproduce.data import penalised_scores
     from quadrl.results.io import Trajectories
 
     t = np.arange(201) * 0.02  # 4 s
@@ -140,8 +140,8 @@ def test_report_has_every_section_figure_and_claim(study, synthetic_study):
 def test_report_names_no_machine_path_and_carries_the_quick_caveat(study, synthetic_study):
     import sys
 
-    from quadrl.reproduce.report import QUICK_CAVEAT
-    from quadrl.reproduce.sweep import ROOT
+    from quadrl.apps.reproduce.report import QUICK_CAVEAT
+    from quadrl.apps.reproduce.sweep import ROOT
 
     data, claims = study
     out = synthetic_study.study_dir.resolve()

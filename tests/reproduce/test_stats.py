@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from quadrl.reproduce import stats
-from quadrl.reproduce.stats import FAILS, HOLDS, INCONCLUSIVE
+from quadrl.apps.reproduce import stats
+from quadrl.apps.reproduce.stats import FAILS, HOLDS, INCONCLUSIVE
 
 
 def test_t_interval_matches_the_hand_value():

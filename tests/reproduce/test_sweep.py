@@ -7,9 +7,9 @@ from pathlib import Path
 import pytest
 from hydra import compose, initialize_config_dir
 
+from quadrl.apps.reproduce.spec import REGIMES, VARIANTS, make_spec
+from quadrl.apps.reproduce.sweep import discover_runs, finished, hydra_path, train_jobs
 from quadrl.config import register_configs, to_train_config
-from quadrl.reproduce.spec import REGIMES, VARIANTS, make_spec
-from quadrl.reproduce.sweep import discover_runs, finished, hydra_path, train_jobs
 
 CONF_DIR = str(Path(__file__).resolve().parents[2] / "conf")
 
@@ -101,7 +101,7 @@ def test_quick_studies_default_to_a_fresh_git_ignored_dir(tmp_path):
     import datetime as dt
     import subprocess
 
-    from quadrl.reproduce.spec import QUICK_OUT, quick_name
+    from quadrl.apps.reproduce.spec import QUICK_OUT, quick_name
 
     spec = make_spec(quick=True)
     assert spec.out == QUICK_OUT and spec.name.startswith("quick-")

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from quadrl.reproduce import stats
-from quadrl.reproduce.claims import Claim, Finding
-from quadrl.reproduce.stats import FAILS, HOLDS, INCONCLUSIVE
+from quadrl.apps.reproduce import stats
+from quadrl.apps.reproduce.claims import Claim, Finding
+from quadrl.apps.reproduce.stats import FAILS, HOLDS, INCONCLUSIVE
 
 
 def _finding(key: str, verdict: str, primary: bool) -> Finding:
@@ -39,7 +39,7 @@ def test_every_primary_must_hold():
 
 
 def test_finding_from_a_comparison_keeps_its_verdict_and_role():
-    from quadrl.reproduce.claims import finding
+    from quadrl.apps.reproduce.claims import finding
 
     comp = stats.compare({0: 1.0, 1: 1.1, 2: 0.9}, {0: 2.0, 1: 2.1, 2: 2.2}, False)
     f = finding("2'", "n", "IAE", comp, "deg s", primary=False)

@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import pytest
 
-from quadrl.reproduce.claims import evaluate_claims
-from quadrl.reproduce.data import load_study
-from quadrl.reproduce.spec import BINDING_CUT
-from quadrl.reproduce.sweep import discover_runs
+from quadrl.apps.reproduce.claims import evaluate_claims
+from quadrl.apps.reproduce.data import load_study
+from quadrl.apps.reproduce.spec import BINDING_CUT
+from quadrl.apps.reproduce.sweep import discover_runs
 
 
 def _claims(build_study, root, binding):

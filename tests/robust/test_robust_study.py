@@ -1,4 +1,4 @@
-"""The robustness study's scenarios, goals and report (quadrl.robust)."""
+"""The robustness study's scenarios, goals and report (quadrl.apps.robust)."""
 
 from __future__ import annotations
 
@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from quadrl.apps.robust.report import fmt, goals
+from quadrl.apps.robust.spec import RobustSpec, scenarios
 from quadrl.evaluation.scenarios import expand
-from quadrl.robust.report import fmt, goals
-from quadrl.robust.spec import RobustSpec, scenarios
 
 ROOT = Path(__file__).resolve().parents[2]
 

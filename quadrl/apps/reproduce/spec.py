@@ -2,7 +2,7 @@
 variants, baselines, scenarios, budgets, the convergence rule, the verdict rule and the
 paper's numbers (Sec. IV).
 
-Everything here is a plain value; :mod:`quadrl.reproduce.study` runs it. A study holds one
+Everything here is a plain value; :mod:`quadrl.apps.reproduce.study` runs it. A study holds one
 sub-study per training regime (``conf/regime/``), each with every variant (a "cell" is a
 regime and a variant); ``docs/reproduction.md`` gives the budgets and their measurements.
 """

@@ -1,9 +1,9 @@
 """The paper's claims (Sec. IV) as tests on the study's numbers.
 
 Each claim is made of findings; a finding is a paired comparison across seeds
-(:func:`quadrl.reproduce.stats.compare`) or, for the PD laws alone, a deterministic
+(:func:`quadrl.apps.reproduce.stats.compare`) or, for the PD laws alone, a deterministic
 check. A claim's verdict combines its primary findings
-(:func:`quadrl.reproduce.stats.combine`); secondary findings are shown, not counted.
+(:func:`quadrl.apps.reproduce.stats.combine`); secondary findings are shown, not counted.
 """
 
 from __future__ import annotations
@@ -14,9 +14,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from quadrl.reproduce import stats
-from quadrl.reproduce.data import Convergence, Scores, StudyData
-from quadrl.reproduce.spec import BINDING_CUT, DISPLAY, LARGE_ARM_M, PAPER
+from quadrl.apps.reproduce import stats
+from quadrl.apps.reproduce.data import Convergence, Scores, StudyData
+from quadrl.apps.reproduce.spec import BINDING_CUT, DISPLAY, LARGE_ARM_M, PAPER
 
 PPO, DWC, DWC_PD = "ppo", "ppo_dwc", "ppo_dwc_pd-param_iii"
 DWC_REUSE, DWC_NOJIS = "ppo_dwc_reuse", "ppo_dwc_nojis"

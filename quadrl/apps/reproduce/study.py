@@ -15,13 +15,13 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from quadrl.reproduce.claims import evaluate_claims
-from quadrl.reproduce.data import load_study
-from quadrl.reproduce.evaluate import evaluate_all
-from quadrl.reproduce.figures import make_figures
-from quadrl.reproduce.report import claims_text_table, write_report, write_summary
-from quadrl.reproduce.spec import StudySpec, make_spec
-from quadrl.reproduce.sweep import (
+from quadrl.apps.reproduce.claims import evaluate_claims
+from quadrl.apps.reproduce.data import load_study
+from quadrl.apps.reproduce.evaluate import evaluate_all
+from quadrl.apps.reproduce.figures import make_figures
+from quadrl.apps.reproduce.report import claims_text_table, write_report, write_summary
+from quadrl.apps.reproduce.spec import StudySpec, make_spec
+from quadrl.apps.reproduce.sweep import (
     discover_runs,
     hydra_path,
     portable,
@@ -32,7 +32,7 @@ from quadrl.reproduce.sweep import (
 from quadrl.results.io import write_json
 from quadrl.results.machine import machine_info
 
-log = logging.getLogger("quadrl.reproduce")
+log = logging.getLogger("quadrl.apps.reproduce")
 
 
 class StudyError(RuntimeError):
@@ -255,7 +255,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         type=int,
         default=None,
         help="frames per run in every regime (default: each regime's budget, "
-        "quadrl.reproduce.spec.REGIMES)",
+        "quadrl.apps.reproduce.spec.REGIMES)",
     )
     p.add_argument(
         "--regimes",
@@ -266,7 +266,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--variants",
         default=None,
         help="comma-separated variant keys trained in every regime (default: all, "
-        "quadrl.reproduce.spec.VARIANTS)",
+        "quadrl.apps.reproduce.spec.VARIANTS)",
     )
     p.add_argument(
         "--max-train-s",

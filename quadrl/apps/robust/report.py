@@ -1,6 +1,6 @@
 """Numbers, goal verdicts and ``REPORT.md`` of the robustness study.
 
-Scores come from :func:`quadrl.reproduce.data.load_scores` (a run that leaves the envelope
+Scores come from :func:`quadrl.apps.reproduce.data.load_scores` (a run that leaves the envelope
 scores the envelope's 45 deg from then on, so leaving never lowers an IAE). A run
 *settles* when every axis stays within 1 deg over the last 2 s and it never left the
 envelope (the ``settled`` metric). Policies: one number per seed, then the mean and the
@@ -16,13 +16,13 @@ from typing import Any
 
 import numpy as np
 
-from quadrl.reproduce.data import load_scores
+from quadrl.apps.reproduce.data import load_scores
+from quadrl.apps.robust.spec import BASELINES, LAGS, PAPER_ARMS, RobustSpec
+from quadrl.apps.robust.spec import scenarios as scenario_specs
+from quadrl.apps.robust.study import Run
 from quadrl.results.io import read_summary, run_metric
 from quadrl.results.machine import machine_info
 from quadrl.results.stats import t_interval
-from quadrl.robust.spec import BASELINES, LAGS, PAPER_ARMS, RobustSpec
-from quadrl.robust.spec import scenarios as scenario_specs
-from quadrl.robust.study import Run
 
 LARGE_ARM = 0.9  # the paper's claim 3: RL beats the PID at L >= 0.9 m
 

@@ -14,12 +14,12 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from quadrl.apps.reproduce.spec import VARIANTS, StudySpec
 from quadrl.config import load_train_config
-from quadrl.reproduce.spec import VARIANTS, StudySpec
 
 log = logging.getLogger(__name__)
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 TRAIN_SCRIPT = ROOT / "scripts" / "train.py"
 _HYDRA_UNSAFE = set(",=[]{}()'\" \t\n\\:$")
 

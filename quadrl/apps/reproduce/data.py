@@ -19,11 +19,11 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from quadrl.apps.reproduce import stats
+from quadrl.apps.reproduce.evaluate import baseline_dir, policy_dir
+from quadrl.apps.reproduce.spec import BASELINES, StudySpec
+from quadrl.apps.reproduce.sweep import RunRecord
 from quadrl.plotting.training import read_scalars
-from quadrl.reproduce import stats
-from quadrl.reproduce.evaluate import baseline_dir, policy_dir
-from quadrl.reproduce.spec import BASELINES, StudySpec
-from quadrl.reproduce.sweep import RunRecord
 from quadrl.results import metrics
 from quadrl.results.io import Trajectories, read_summary, run_metric
 

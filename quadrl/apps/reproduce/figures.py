@@ -9,9 +9,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from quadrl import plotting
-from quadrl.reproduce.data import StudyData
-from quadrl.reproduce.evaluate import baseline_dir, policy_dir, seeds_dir
-from quadrl.reproduce.spec import BASELINES, DISPLAY, VARIANTS
+from quadrl.apps.reproduce.data import StudyData
+from quadrl.apps.reproduce.evaluate import baseline_dir, policy_dir, seeds_dir
+from quadrl.apps.reproduce.spec import BASELINES, DISPLAY, VARIANTS
 
 log = logging.getLogger(__name__)
 

@@ -33,7 +33,7 @@ FAILS = "does not hold"
 INCONCLUSIVE = "inconclusive"
 NOT_TESTED = "not tested"
 """The mechanism a claim is about did not act in that regime (the verdict rule,
-:data:`quadrl.reproduce.spec.BINDING_CUT`), or the quantity was not measured."""
+:data:`quadrl.apps.reproduce.spec.BINDING_CUT`), or the quantity was not measured."""
 NOT_MEASURED = "not measured"
 """Seconds (claim 8) when the runs shared the machine with other jobs."""
 VERDICTS = (HOLDS, FAILS, INCONCLUSIVE, NOT_TESTED, NOT_MEASURED)
@@ -181,7 +181,7 @@ def common_threshold(
     finals: Mapping[str, list[float]],
     fraction: float,
 ) -> tuple[float, float, float]:
-    """``(T, R_lo, R_hi)`` of :class:`~quadrl.reproduce.spec.ConvergenceRule`.
+    """``(T, R_lo, R_hi)`` of :class:`~quadrl.apps.reproduce.spec.ConvergenceRule`.
 
     Args:
         curves: per variant, the smoothed ``(steps, values)`` of every run.

@@ -10,9 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from quadrl.evaluation.scenarios import ScenarioConfig
-from quadrl.reproduce import stats
-from quadrl.reproduce.claims import (
+from quadrl.apps.reproduce import stats
+from quadrl.apps.reproduce.claims import (
     Claim,
     convergence_sensitivity,
     fmt,
@@ -20,9 +19,9 @@ from quadrl.reproduce.claims import (
     ppo_binding,
     primary_dwc,
 )
-from quadrl.reproduce.data import StudyData
-from quadrl.reproduce.figures import Figure
-from quadrl.reproduce.spec import (
+from quadrl.apps.reproduce.data import StudyData
+from quadrl.apps.reproduce.figures import Figure
+from quadrl.apps.reproduce.spec import (
     BASELINES,
     BINDING_CUT,
     DISPLAY,
@@ -31,7 +30,8 @@ from quadrl.reproduce.spec import (
     VARIANTS,
     StudySpec,
 )
-from quadrl.reproduce.sweep import portable
+from quadrl.apps.reproduce.sweep import portable
+from quadrl.evaluation.scenarios import ScenarioConfig
 from quadrl.results.io import write_json
 from quadrl.results.tables import key_value_table, md_table
 

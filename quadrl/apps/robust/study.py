@@ -13,14 +13,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from quadrl.apps.robust.spec import BASELINES, VARIANTS, RobustSpec, scenarios
 from quadrl.controllers.laws import get_preset
 from quadrl.evaluation.controllers import PDBaseline, PIDBaseline, PolicyController
 from quadrl.evaluation.rollout import evaluate
-from quadrl.robust.spec import BASELINES, VARIANTS, RobustSpec, scenarios
 from quadrl.training.checkpoint import load_policy
 
 log = logging.getLogger(__name__)
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 @dataclass

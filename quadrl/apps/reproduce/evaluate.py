@@ -3,7 +3,7 @@
 Layout under ``<study>/eval/``: ``<label>/seed<k>/<scenario>/`` for a policy (label = its
 variant), ``<label>/<scenario>/`` for a baseline (``pd-param_i`` ... ``pid``), each with
 the files of :meth:`quadrl.evaluation.EvalResult.save` (``trajectories.npz`` left out for
-:data:`~quadrl.reproduce.spec.NO_TRAJECTORIES`), and ``<label>/seeds/<scenario>/summary.json``
+:data:`~quadrl.apps.reproduce.spec.NO_TRAJECTORIES`), and ``<label>/seeds/<scenario>/summary.json``
 with the runs of all seeds of a policy in one summary (for the figures that average over
 seeds). Controllers are evaluated in parallel, one torch thread per job.
 """
@@ -17,13 +17,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from quadrl.apps.reproduce.spec import BASELINES, NO_TRAJECTORIES, StudySpec
+from quadrl.apps.reproduce.sweep import RunRecord
 from quadrl.config import EnvConfig, load_train_config
 from quadrl.controllers.laws import get_preset
 from quadrl.evaluation.controllers import PDBaseline, PIDBaseline, PolicyController
 from quadrl.evaluation.rollout import evaluate
 from quadrl.evaluation.scenarios import ScenarioConfig
-from quadrl.reproduce.spec import BASELINES, NO_TRAJECTORIES, StudySpec
-from quadrl.reproduce.sweep import RunRecord
 from quadrl.results.io import (
     PER_AXIS_METRICS,
     PER_RUN_METRICS,

@@ -69,7 +69,7 @@ def robust_env() -> EnvConfig:
     from hydra import compose, initialize_config_dir
 
     register_configs()
-    conf = Path(__file__).resolve().parents[2] / "conf"
+    conf = Path(__file__).resolve().parents[3] / "conf"
     with initialize_config_dir(str(conf), version_base="1.3"):
         cfg = compose("config", overrides=["env=robust"])
     return to_train_config(cfg).env
