@@ -104,13 +104,15 @@ class GaussianSampler(nn.Module):
     makes, so the same global RNG stream gives the same actions), the per-dimension
     log-densities (Eq. 9) and their sum, the joint log-density. Under a deterministic
     exploration type (``DETERMINISTIC``, ``MODE``, ``MEAN``) the action is the mean.
+    With ``distribution_keys=False`` the output is ``(action, log_prob, log_prob_dims)``.
     """
 
-    def __init__(self, head: GaussianHead) -> None:
+    def __init__(self, head: GaussianHead, distribution_keys: bool = True) -> None:
         super().__init__()
         self.head = head
+        self.distribution_keys = distribution_keys
 
-    def forward(self, obs: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+    def forward(self, obs: Tensor) -> tuple[Tensor, ...]:
         loc, scale = self.head(obs)
         mode = interaction_type()
         with torch.no_grad():
@@ -119,6 +121,8 @@ class GaussianSampler(nn.Module):
             else:
                 action = loc.detach().clone()
         dims = gaussian_log_prob(loc, scale, action)
+        if not self.distribution_keys:
+            return action, dims.sum(-1), dims
         return loc, scale, action, dims.sum(-1), dims
 
 
@@ -158,7 +162,9 @@ def gaussian_head(actor) -> GaussianHead | None:
     return first.module
 
 
-def collection_policy(actor: ProbabilisticActor) -> TensorDictModule:
+def collection_policy(
+    actor: ProbabilisticActor, distribution_keys: bool = True
+) -> TensorDictModule:
     """The policy the collector runs: ``"observation"`` -> ``"loc"``, ``"scale"``,
     ``"action"``, the joint ``"action_log_prob"`` and the behaviour policy's per-dimension
     log-probs ``"action_log_prob_dims"`` (DWC needs them).
@@ -168,13 +174,22 @@ def collection_policy(actor: ProbabilisticActor) -> TensorDictModule:
     ``IndependentNormal`` plus a second per-dimension ``Normal``, with the same numbers and
     the same RNG draws. Any other probabilistic actor is followed by a
     :class:`PerDimensionLogProb` module.
+
+    Args:
+        actor: the actor (its parameters are shared, not copied).
+        distribution_keys: write ``"loc"`` and ``"scale"``. The training loop passes False:
+            no loss reads them (the losses evaluate the current policy), and every key a
+            collector carries costs a copy per step (the step's output, the partial-reset
+            merge, the batch). Only the :class:`GaussianSampler` path can leave them out;
+            another actor writes them anyway.
     """
     head = gaussian_head(actor)
     if head is not None:
+        out_keys = ["action", "action_log_prob", keys.LOG_PROB_DIMS]
+        if distribution_keys:
+            out_keys = [keys.LOC, keys.SCALE, *out_keys]
         return TensorDictModule(
-            GaussianSampler(head),
-            in_keys=[keys.OBSERVATION],
-            out_keys=[keys.LOC, keys.SCALE, "action", "action_log_prob", keys.LOG_PROB_DIMS],
+            GaussianSampler(head, distribution_keys), in_keys=[keys.OBSERVATION], out_keys=out_keys
         )
     return TensorDictSequential(actor, behaviour_log_prob_module())  # type: ignore[return-value]
 

@@ -24,10 +24,12 @@ from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacement
 from tqdm.auto import tqdm
 
+from quadrl import keys
 from quadrl.config import AlgoConfig, ConfigError, TrainConfig
 from quadrl.errors import CheckpointError
 from quadrl.models import collection_policy
 from quadrl.objectives import LOSS_KEYS, BatchReuseBuffer, ReuseSampler
+from quadrl.objectives.loss import IS_TRACE
 from quadrl.training.checkpoint import CHECKPOINT_NAME
 from quadrl.training.convergence import ConvergenceEvaluator
 from quadrl.training.episodes import EpisodeWindow
@@ -41,7 +43,9 @@ from quadrl.transforms.normalization import observation_norm_state
 
 __all__ = [
     "TrainResult",
+    "collector_options",
     "compute_advantages",
+    "loss_keys",
     "minibatches",
     "ppo_epochs",
     "resolve_device",
@@ -116,13 +120,14 @@ def train(
     loss_fn = torch.compile(loss_module) if cfg.compile else loss_module
     collector = Collector(
         env,
-        collection_policy(actor),
+        collection_policy(actor, distribution_keys=False),
         compile_policy=True if cfg.compile else None,
         frames_per_batch=fpb,
         total_frames=(n_iters - iteration) * fpb,
         split_trajs=False,
         device=device,
         auto_register_policy_transforms=False,
+        **collector_options(),
     )
     replay = ReplayBuffer(
         storage=LazyTensorStorage(fpb, device=device),
@@ -257,9 +262,25 @@ def compute_advantages(
     return data, {"reused_batches": float(len(data) // batch.numel() - 1)}
 
 
+def collector_options() -> dict[str, Any]:
+    """Options of TorchRL's ``Collector`` that leave out per-step work nothing reads.
+
+    ``track_traj_ids=False``: the collector otherwise numbers every env's trajectory at
+    every step (``("collector", "traj_ids")``, a copy and an update per step) for
+    ``split_trajs`` and trajectory-aware replay sampling; the loop uses neither (GAE reads
+    the done flags, the episode window ``("next", "done")``).
+    """
+    return {"track_traj_ids": False}
+
+
 def loss_keys(algo: AlgoConfig) -> tuple:
-    """The keys the configured loss reads (``"is_trace"`` only for IS-weighted advantages)."""
-    return LOSS_KEYS if algo.dwc.is_weighted_advantage else LOSS_KEYS[:-1]
+    """The keys the configured loss reads: the behaviour policy's per-dimension
+    log-probabilities only for DWC (plain PPO's ratio is joint, Eq. 7), ``"is_trace"`` only
+    for IS-weighted advantages. Each selected key is gathered for every minibatch."""
+    leave_out = set() if algo.dwc.is_weighted_advantage else {IS_TRACE}
+    if algo.loss == "clip":
+        leave_out.add(keys.LOG_PROB_DIMS)
+    return tuple(k for k in LOSS_KEYS if k not in leave_out)
 
 
 def minibatches(

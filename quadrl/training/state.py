@@ -52,11 +52,17 @@ def collector_carrier(collector: Collector) -> TensorDictBase:
 
 def load_collector_carrier(collector: Collector, carrier: TensorDictBase | dict) -> None:
     """Write ``carrier`` (a :func:`collector_carrier` copy, e.g. from a checkpoint) into the
-    collector's carried tensordict, so that its next batch continues those episodes."""
+    collector's carried tensordict, so that its next batch continues those episodes.
+
+    Only the entries this collector carries are written: a checkpoint of an older quadrl
+    also holds ``("collector", "traj_ids")`` and the policy's ``"loc"`` / ``"scale"``,
+    which the training collector no longer writes (the policy's outputs are rewritten
+    before anything reads them)."""
     if not isinstance(carrier, TensorDictBase):
         carrier = TensorDict(carrier)
     current = collector._carrier
-    current.update(carrier.to(current.device))
+    carried = carrier.select(*current.keys(True, True), strict=False)
+    current.update(carried.to(current.device))
 
 
 # what a checkpoint needs to resume, by format; format 1: quadrl before TrainState
