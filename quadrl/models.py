@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import torch
+from tensordict import NestedKey
 from tensordict.nn import InteractionType, TensorDictModule, TensorDictSequential, interaction_type
 from torch import Tensor, nn
 from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
@@ -185,7 +186,7 @@ def collection_policy(
     """
     head = gaussian_head(actor)
     if head is not None:
-        out_keys = ["action", "action_log_prob", keys.LOG_PROB_DIMS]
+        out_keys: list[NestedKey] = ["action", "action_log_prob", keys.LOG_PROB_DIMS]
         if distribution_keys:
             out_keys = [keys.LOC, keys.SCALE, *out_keys]
         return TensorDictModule(

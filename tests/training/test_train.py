@@ -120,7 +120,7 @@ def test_lean_update_path_learns_exactly_what_the_torchrl_path_learns(
     typed, container, _ = prepare(compose_cfg(*tiny, f"algo={algo}"))
     lean = train(typed, tmp_path / "lean", container, max_iterations=2)
 
-    def stock_policy(actor):
+    def stock_policy(actor, **_):
         store = TensorDictModule(
             PerDimensionLogProb(), [keys.LOC, keys.SCALE, "action"], [keys.LOG_PROB_DIMS]
         )
