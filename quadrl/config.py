@@ -386,6 +386,14 @@ class EnvConfig:
         valid=">= 0",
         source="quadrl (docs/robust.md; SimpleFlight)",
     )
+    hover_penalty: float = doc(
+        0.0,
+        help="reward term -mu |mean_i a_i - hover throttle| on the commanded throttles: keeps "
+        "the collective, which the attitude model leaves free, at the hover thrust; 0 = the "
+        "paper's reward (Eq. 18)",
+        valid=">= 0",
+        source="quadrl (docs/robust.md)",
+    )
     privileged_critic: bool = doc(
         False,
         help="asymmetric critic: it also reads the true parameters and state ('privileged')",
@@ -505,6 +513,12 @@ def _check_env_models(cfg: EnvConfig) -> None:
         _finite(cfg.action_rate_penalty) and cfg.action_rate_penalty >= 0,
         "env.action_rate_penalty",
         cfg.action_rate_penalty,
+        "a finite number >= 0",
+    )
+    _require(
+        _finite(cfg.hover_penalty) and cfg.hover_penalty >= 0,
+        "env.hover_penalty",
+        cfg.hover_penalty,
         "a finite number >= 0",
     )
     _require(

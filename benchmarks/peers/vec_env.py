@@ -41,9 +41,10 @@ class BatchedAttitudeEnv:
             )
         if cfg.randomize_arm_length is not None or cfg.init_rate_range_deg != 0:
             raise ValueError("the peer env supports neither randomised airframes nor initial rates")
-        if cfg.action_rate_penalty != 0 or cfg.randomize is not None:
+        if cfg.action_rate_penalty != 0 or cfg.hover_penalty != 0 or cfg.randomize is not None:
             raise ValueError(
-                "the peer env supports neither env.action_rate_penalty nor env.randomize"
+                "the peer env supports neither env.action_rate_penalty, env.hover_penalty "
+                "nor env.randomize"
             )
         self.n = num_envs or cfg.num_envs
         self.p = make_params(cfg.params)

@@ -81,6 +81,11 @@ class QuadrotorAttitudeEnv(EnvBase):
         action_rate_penalty: weight ``lambda`` of an extra reward term
             ``-lambda sum_i |a_i(t) - a_i(t-1)|`` on the commanded throttles (0 = the
             paper's reward); SimpleFlight penalises action differences the same way.
+        hover_penalty: weight ``mu`` of an extra reward term ``-mu |mean_i a_i - u_h|`` on
+            the commanded throttles, ``u_h`` the airframe's hover throttle (0 = the paper's
+            reward). The attitude model leaves the collective throttle free (only throttle
+            differences make torque), so without it a policy can let the collective drift
+            into saturation, which a real vehicle, needing its hover thrust, cannot do.
         validate_actions: check shape and finiteness of every action (on CUDA the finiteness
             is recorded on the device and raised by :meth:`check_actions`: no host sync per
             step).
@@ -114,6 +119,7 @@ class QuadrotorAttitudeEnv(EnvBase):
         observe_action: bool = False,
         privileged: bool = False,
         action_rate_penalty: float = 0.0,
+        hover_penalty: float = 0.0,
         validate_actions: bool = True,
         stagger_start: bool = False,
         seed: int | None = None,
@@ -197,6 +203,8 @@ class QuadrotorAttitudeEnv(EnvBase):
         self.termination_penalty = termination_penalty
         _check_nonneg("action_rate_penalty", action_rate_penalty)
         self.action_rate_penalty = float(action_rate_penalty)
+        _check_nonneg("hover_penalty", hover_penalty)
+        self.hover_penalty = float(hover_penalty)
         self.worst_step_reward = worst_step_reward(
             self.alpha,
             self.beta,
@@ -204,6 +212,7 @@ class QuadrotorAttitudeEnv(EnvBase):
             self.params.rate_limit,
             max_desired,
             self.action_rate_penalty,
+            self.hover_penalty,
         )
 
         # observation = [error, rates] * scale: normalised by the envelope and the rate limit
@@ -215,6 +224,7 @@ class QuadrotorAttitudeEnv(EnvBase):
         # the paper's model: the step skips every model hook
         self._plain = not (
             self.action_rate_penalty > 0
+            or self.hover_penalty > 0
             or self.models.actuated
             or self.models.sensed
             or self.models.disturbed
@@ -240,6 +250,8 @@ class QuadrotorAttitudeEnv(EnvBase):
         self.coefficients = DynamicsCoefficients.from_params(p, self.device, self.state_dtype)
         self.total_lift = self._param_tensors["total_lift"].to(self.state_dtype)
         self.arm_length = self._param_tensors["arm_length"].to(self.state_dtype)
+        hover = torch.as_tensor(p.hover_throttle, dtype=self.state_dtype, device=self.device)
+        self.hover_throttle = hover.expand(self.num_envs).unsqueeze(-1)  # (N, 1)
         self.models.refresh(self._param_tensors, self.params.replace(**physical))
         if self.privileged:
             self._privileged_params = self._privileged_parameters()
@@ -598,6 +610,9 @@ class QuadrotorAttitudeEnv(EnvBase):
             change = (command - tensordict.get(keys.COMMANDED_ACTION)).abs().sum(-1, keepdim=True)
             reward.sub_(change, alpha=self.action_rate_penalty)
             model_state[keys.COMMANDED_ACTION] = command
+        if self.hover_penalty > 0:
+            offset = command.mean(-1, keepdim=True) - self.hover_throttle
+            reward.sub_(offset.abs(), alpha=self.hover_penalty)
         step_count = tensordict.get(keys.STEP_COUNT) + 1
         terminated = attitude.abs().amax(-1, keepdim=True) > p.angle_limit
         truncated = step_count >= self.max_steps

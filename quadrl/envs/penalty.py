@@ -18,10 +18,12 @@ def worst_step_reward(
     rate_limit: float,
     max_desired: float,
     action_rate_penalty: float = 0.0,
+    hover_penalty: float = 0.0,
 ) -> float:
     """Magnitude of the worst reward of one step inside the envelope (Eq. 18 and the
-    optional action-rate term): every error component at most ``angle_limit +
-    max_desired``, every rate at most ``rate_limit``, every rotor's throttle change 1.
+    optional action-rate and hover terms): every error component at most ``angle_limit +
+    max_desired``, every rate at most ``rate_limit``, every rotor's throttle change 1, the
+    mean throttle 1 away from the hover throttle (a bound: both lie in [0, 1]).
 
     Args:
         alpha, beta: Eq. (18) weights.
@@ -29,6 +31,7 @@ def worst_step_reward(
         rate_limit: rate limit (rad/s).
         max_desired: largest ``|desired angle|`` (rad).
         action_rate_penalty: weight of ``sum |a(t) - a(t-1)|`` (0 in the paper).
+        hover_penalty: weight of ``|mean a(t) - u_hover|`` (0 in the paper).
 
     Returns:
         The magnitude, >= 0.
@@ -37,6 +40,7 @@ def worst_step_reward(
         alpha * math.sqrt(3.0) * (angle_limit + max_desired)
         + beta * 3.0 * rate_limit**2
         + 4.0 * action_rate_penalty
+        + hover_penalty
     )
 
 

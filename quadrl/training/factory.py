@@ -104,6 +104,7 @@ def make_base_env(
         "observe_action": cfg.observe_action,
         "privileged": cfg.privileged_critic,
         "action_rate_penalty": cfg.action_rate_penalty,
+        "hover_penalty": cfg.hover_penalty,
         "stagger_start": cfg.stagger_start,
     }
     kwargs.update(env_overrides)

@@ -256,6 +256,25 @@ def test_bad_model_and_randomisation_arguments_raise(kwargs, match):
         QuadrotorAttitudeEnv(4, **kwargs)
 
 
+def test_hover_penalty_charges_the_collective_offset_from_each_envs_hover_throttle():
+    kwargs = {"initial_attitude_deg": (5.0, 0.0, 0.0), "seed": 0}
+    lift = torch.tensor([2.0, 1.6])  # hover throttles 0.5 and 0.4
+    plain = QuadrotorAttitudeEnv(2, params=QuadrotorParams(total_lift=lift), **kwargs)
+    charged = QuadrotorAttitudeEnv(
+        2, params=QuadrotorParams(total_lift=lift), hover_penalty=0.2, **kwargs
+    )
+    check_env_specs(charged)
+    # means 0.5 and 0.8 (the last rotor's 1.4 saturates to 1): offsets 0 and 0.4
+    a = torch.tensor([[0.6, 0.5, 0.5, 0.4], [0.7, 0.7, 0.8, 1.4]])
+    x, y = _steps(plain, [a]), _steps(charged, [a])
+    want = torch.tensor([[0.0], [0.2 * 0.4]])
+    assert torch.allclose(x[0]["reward"] - y[0]["reward"], want, atol=1e-6)
+    assert torch.equal(x[0][keys.ATTITUDE], y[0][keys.ATTITUDE])
+    assert charged.worst_step_reward == pytest.approx(plain.worst_step_reward + 0.2)
+    with pytest.raises(ValueError, match="hover_penalty"):
+        QuadrotorAttitudeEnv(2, hover_penalty=-0.1)
+
+
 def test_action_rate_penalty_charges_the_throttle_change():
     kwargs = {"initial_attitude_deg": (5.0, 0.0, 0.0), "seed": 0}
     plain = QuadrotorAttitudeEnv(2, **kwargs)
