@@ -1003,7 +1003,7 @@ class RegimeConfig:
 
     name: str = doc(
         "default",
-        help="label of the conf/regime option (default, paper, disc); the values it sets "
+        help="label of the conf/regime option (default, paper, disc, robust); the values it sets "
         "are ordinary keys",
         source="issue 7",
     )

@@ -22,7 +22,9 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("reports/robust"))
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
-    ap.add_argument("--frames", type=int, default=3_276_800, help="training frames per run")
+    ap.add_argument(
+        "--frames", type=int, default=9_830_400, help="training frames of the robust variants"
+    )
     ap.add_argument("--nominal-frames", type=int, default=3_276_800, help="frames of ppo-nominal")
     ap.add_argument("--phase", choices=("all", "train", "eval", "report"), default="all")
     ap.add_argument("--quick", action="store_true", help="smoke test: tiny budgets")

@@ -34,8 +34,8 @@ distributions:
     drag_z: [0.0005, 0.004, log_uniform]
     omega_max: [95.0, 105.0]
     total_lift: [1.8, 2.2]                          # hover throttle 0.45-0.55 (thrust-to-weight)
-    motor_tau_rise: [0.0, 0.06]                     # RLtools 0.05-0.09 s, Aerial Gym ~0.04 s; from 0 (the paper)
-    motor_tau_fall: [0.0, 0.1]                      # RLtools 0.07-0.3 s (capped, see docs)
+    motor_tau_rise: [0.0, 0.03]                     # from 0 (the paper); narrower than RLtools' 0.05-0.09 s: docs/robust.md
+    motor_tau_fall: [0.0, 0.05]                     # RLtools 0.07-0.3 s; capped at 0.05 s, see docs/robust.md
     command_delay: [0, 1]                           # control steps (20 ms each)
     noise_attitude_deg: [0.0, 0.2]
     noise_rates_deg: [0.0, 1.0]
@@ -59,3 +59,4 @@ observe_action: true    # the commanded throttle is part of the observation ...
 history: 4              # ... and CatFrames stacks the last 4 observations (40 inputs)
 privileged_critic: true # the critic also reads the true parameters and state
 action_rate_penalty: 0.1  # without it the policies chatter bang-bang (docs/robust.md)
+hover_penalty: 1.0        # without it the collective drifts into saturation (docs/robust.md)

@@ -15,8 +15,8 @@ from quadrl.evaluation.scenarios import ScenarioConfig, get_scenario, initial_at
 
 VARIANTS: dict[str, list[str]] = {
     "ppo-nominal": ["env=default", "algo=ppo"],
-    "ppo-robust": ["env=robust", "algo=ppo"],
-    "ppo_dwc_pd-robust": ["env=robust", "algo=ppo_dwc_pd"],
+    "ppo-robust": ["env=robust", "regime=robust", "algo=ppo"],
+    "ppo_dwc_pd-robust": ["env=robust", "regime=robust", "algo=ppo_dwc_pd"],
 }
 """Study label -> the ``scripts/train.py`` overrides of the variant."""
 
@@ -47,7 +47,7 @@ class RobustSpec:
     out: Path
     seeds: list[int] = field(default_factory=lambda: [0, 1, 2, 3, 4])
     frames: dict[str, int] = field(default_factory=dict)
-    default_frames: int = 3_276_800
+    default_frames: int = 9_830_400
     variants: list[str] = field(default_factory=lambda: list(VARIANTS))
     quick: bool = False
     extra: list[str] = field(default_factory=list)
