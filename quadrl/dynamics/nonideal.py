@@ -84,6 +84,11 @@ class NonidealParams:
         return dataclasses.replace(self, **changes)
 
 
+def _expected(name: str) -> str:
+    low, high = _BOUNDS[name]
+    return f">= {low:g}" if high is None else f"in [{low:g}, {high:g}]"
+
+
 def check_value(name: str, value: Any) -> None:
     """Raise a ValueError/TypeError naming ``name`` unless ``value`` is a valid setting."""
     low, high = _BOUNDS[name]
@@ -96,13 +101,15 @@ def check_value(name: str, value: Any) -> None:
             raise ValueError(f"NonidealParams.{name} must be finite, got {value}")
         bad = v < low if high is None else (v < low) | (v > high)
         if bool(bad.any()):
-            raise ValueError(f"NonidealParams.{name} must be in [{low}, {high}], got {value}")
+            raise ValueError(f"NonidealParams.{name} must be {_expected(name)}, got {value}")
         if integer and bool((v != v.round()).any()):
             raise ValueError(f"NonidealParams.{name} must hold whole numbers, got {value}")
         return
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise TypeError(f"NonidealParams.{name} must be a number or tensor, got {value!r}")
     if not math.isfinite(value) or value < low or (high is not None and value > high):
-        raise ValueError(f"NonidealParams.{name} must be in [{low}, {high}], got {value!r}")
+        raise ValueError(
+            f"NonidealParams.{name} must be finite and {_expected(name)}, got {value!r}"
+        )
     if integer and value != int(value):
         raise ValueError(f"NonidealParams.{name} must be a whole number, got {value!r}")

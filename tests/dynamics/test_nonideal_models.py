@@ -110,10 +110,10 @@ def test_measurement_adds_bias_and_noise_of_the_given_std():
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"motor_tau_rise": -0.01}, "motor_tau_rise must be in"),
+        ({"motor_tau_rise": -0.01}, "motor_tau_rise must be finite and >= 0, got -0.01"),
         ({"command_delay": 1.5}, "command_delay must be a whole number"),
-        ({"impulse_prob": 1.5}, "impulse_prob must be in"),
-        ({"noise_rates_deg": math.nan}, "noise_rates_deg must be in"),
+        ({"impulse_prob": 1.5}, r"impulse_prob must be finite and in \[0, 1\]"),
+        ({"noise_rates_deg": math.nan}, "noise_rates_deg must be finite"),
         ({"disturbance_torque": "big"}, "disturbance_torque must be a number"),
     ],
 )

@@ -289,3 +289,58 @@ def test_action_rate_penalty_charges_the_throttle_change():
     assert torch.equal(x[1][keys.ATTITUDE], y[1][keys.ATTITUDE])
     # crashing is still never better: the worst step includes the largest change
     assert charged.worst_step_reward == pytest.approx(plain.worst_step_reward + 0.4)
+
+
+def test_the_dynamics_see_the_delayed_and_lagged_throttle():
+    # an env with per-env lag and delay, and the paper's env stepped with the throttles
+    # the first one reports as applied, fly the same trajectory: the applied throttle is
+    # what enters Eq. (3), not the command
+    kwargs = {"initial_attitude_deg": (10.0, -5.0, 3.0), "seed": 0, "dtype": torch.float64}
+    models = NonidealParams(
+        motor_tau_rise=torch.tensor([0.0, 0.03, 0.08]),
+        motor_tau_fall=torch.tensor([0.05, 0.0, 0.12]),
+        command_delay=torch.tensor([2.0, 0.0, 1.0]),
+    )
+    lagged = QuadrotorAttitudeEnv(3, nonideal=models, **kwargs)
+    plain = QuadrotorAttitudeEnv(3, **kwargs)
+    g = torch.Generator().manual_seed(3)
+    cmds = [torch.rand(3, 4, generator=g, dtype=torch.float64) for _ in range(12)]
+    out = _steps(lagged, cmds)
+    applied = [nxt.get(keys.APPLIED_ACTION) for nxt in out]
+    assert not torch.allclose(applied[-1], cmds[-1])
+    for x, y in zip(out, _steps(plain, applied), strict=True):
+        assert torch.equal(x.get(keys.ATTITUDE), y.get(keys.ATTITUDE))
+        assert torch.equal(x.get(keys.RATES), y.get(keys.RATES))
+
+
+def test_termination_reads_the_true_attitude_not_the_measured_one():
+    # 44 deg of roll at hover stays inside the 45 deg envelope; a +-5 deg bias puts the
+    # measured roll outside it for some envs, which must not end their episodes
+    kwargs = {"initial_attitude_deg": (44.0, 0.0, 0.0), "seed": 1}
+    env = QuadrotorAttitudeEnv(16, nonideal=NonidealParams(bias_attitude_deg=5.0), **kwargs)
+    out = _steps(env, [torch.full((16, 4), 0.5)] * 3)
+    for nxt in out:
+        assert bool((nxt.get(keys.MEASURED_ATTITUDE)[:, 0] > 45.0 * math.pi / 180).any())
+        assert not bool(nxt.get("terminated").any())
+        assert bool((nxt.get(keys.ATTITUDE).abs() < 45.0 * math.pi / 180).all())
+
+
+def test_torque_impulses_reach_the_rates_inside_their_range():
+    # probability 1: every step gets a fresh kick uniform in +-0.1 x authority per axis;
+    # from rest at hover the rate change of a step is dt tau / I
+    p = QuadrotorParams()
+    env = QuadrotorAttitudeEnv(
+        64,
+        nonideal=NonidealParams(impulse_prob=1.0, impulse_torque=0.1),
+        initial_attitude_deg=(0.0, 0.0, 0.0),
+        seed=0,
+        dtype=torch.float64,
+    )
+    td = env.reset()
+    inertia = torch.tensor([p.inertia_x, p.inertia_y, p.inertia_z], dtype=torch.float64)
+    authority = torch.tensor([0.31 * 0.000572 * 1e4] * 2 + [0.000172 * 1e4], dtype=torch.float64)
+    nxt = _steps(env, [torch.full((64, 4), 0.5, dtype=torch.float64)], td)[0]
+    kick = nxt.get(keys.RATES) * inertia / 0.02 / authority  # the torque as a fraction
+    assert float(kick.abs().max()) <= 0.1 + 1e-9
+    assert float(kick.abs().max()) > 0.09 and float(kick.abs().min()) > 0
+    assert bool((kick > 0).any()) and bool((kick < 0).any())

@@ -21,6 +21,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from quadrl import keys
 from quadrl.training.checkpoint import load_checkpoint
 from quadrl.training.loop import train
 from quadrl.training.run import prepare
@@ -238,4 +239,38 @@ def test_the_episode_window_carries_episodes_from_before_the_resume(compose_cfg,
     typed2, container2, run_dir = prepare(compose_cfg(*overrides, resume), [resume])
     rest = train(typed2, run_dir, container2)
     assert rest.history[0]["return_mean"] == full.history[2]["return_mean"]
+    assert_same_run(tmp_path / "full", tmp_path / "part")
+
+
+def test_robust_env_with_history_resumes_to_the_uninterrupted_run(compose_cfg, tiny, tmp_path):
+    # env=robust: CatFrames history (4 frames), rotor lag, a one-step delay line, sensor
+    # noise and bias, constant and impulse torques, every field randomised per env, the
+    # action-rate penalty's previous command. 0.5 s = 25-step episodes and crashes (PPO
+    # without SAS) put the resume point (step 64) mid-episode for every env, with a history
+    # of four frames of the current episode, and redraw airframes after the resume.
+    overrides = [*tiny, "env=robust", "algo=ppo", "env.episode_length_s=0.5"]
+    typed, container, _ = prepare(compose_cfg(*overrides))
+    full = train(typed, tmp_path / "full", container)
+    assert any(r["crash_fraction"] > 0 for r in full.history[2:])
+    train(typed, tmp_path / "part", container, max_iterations=2)
+    part = load_checkpoint(tmp_path / "part")
+    assert part["iteration"] == 2
+    # what the resume must restore is in the checkpoint, and not a fresh reset's value
+    carrier, n = part["carrier"], typed.env.num_envs
+    hover = torch.full((n, 4), 0.5)
+    for key in (keys.ROTOR_SPEED, keys.COMMANDED_ACTION, keys.COMMAND_BUFFER):
+        assert not torch.allclose(carrier[key].reshape(n, -1, 4)[:, 0].square(), hover), key
+    for key in (keys.SENSOR_BIAS, keys.DISTURBANCE_TORQUE):
+        assert carrier[key].abs().min() > 0, key
+    history = part["env_transform"]["transforms.0._cat_buffers_observation"]
+    frames = history.reshape(n, typed.env.history, -1)
+    assert history.shape == carrier[keys.OBSERVATION].shape == (n, 40)
+    # four different frames in most envs (an env that has just crashed and reset repeats
+    # its first one)
+    assert (frames[:, 0] != frames[:, -1]).any(-1).double().mean() > 0.5
+    assert len(set(part["env"]["params"]["motor_tau_rise"].tolist())) == n  # drawn per env
+    resume = f"resume={tmp_path / 'part'}"
+    typed2, container2, run_dir = prepare(compose_cfg(*overrides, resume), [resume])
+    rest = train(typed2, run_dir, container2)
+    assert [r["iteration"] for r in rest.history] == [3, 4]
     assert_same_run(tmp_path / "full", tmp_path / "part")
