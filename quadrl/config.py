@@ -406,6 +406,14 @@ class EnvConfig:
         "are spread over time (later episodes stay spread)",
         source="issue 7 (convergence resolution)",
     )
+    compile: bool = doc(
+        False,
+        help="torch.compile the env step's arithmetic (integration, reward, termination, "
+        "observation); compiled at the first step (tens of seconds on a CPU), equal to the "
+        "eager step to float rounding, not bit for bit",
+        valid="bool",
+        source="issue 8 (docs/benchmarks.md)",
+    )
     obs_norm: bool = doc(
         False,
         help="normalise observations by their running mean and std (TorchRL VecNorm), "
@@ -487,6 +495,7 @@ class EnvConfig:
                 self.termination_penalty,
                 "null or >= 0",
             )
+        _require(isinstance(self.compile, bool), "env.compile", self.compile, "true or false")
         _check_env_models(self)
 
 

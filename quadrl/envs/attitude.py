@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -93,6 +94,11 @@ class QuadrotorAttitudeEnv(EnvBase):
             start each env's step count uniformly in ``[0, max_steps)``, so that the first
             episodes truncate at spread-out steps and later episode ends stay spread
             (partial resets start at 0 as usual).
+        compile_step: run the step's arithmetic (integration, Eq. 18 reward, termination,
+            truncation and, for the paper's model, the observation; :func:`transition`)
+            through ``torch.compile``, compiled at the first step (tens of seconds on a
+            CPU). The compiled kernel fuses the ops and rounds differently: the outputs
+            equal the eager ones to float rounding (a few ulp), not bit for bit.
         seed: seed of the env's own generator.
         dtype: floating dtype of the state.
     """
@@ -122,6 +128,7 @@ class QuadrotorAttitudeEnv(EnvBase):
         hover_penalty: float = 0.0,
         validate_actions: bool = True,
         stagger_start: bool = False,
+        compile_step: bool = False,
         seed: int | None = None,
         dtype: torch.dtype = torch.float32,
     ) -> None:
@@ -140,6 +147,10 @@ class QuadrotorAttitudeEnv(EnvBase):
         self.max_steps = max(1, round(episode_length_s / self.params.dt))
         self.validate_actions = validate_actions
         self.stagger_start = bool(stagger_start)
+        if not isinstance(compile_step, bool):
+            raise TypeError(f"compile_step must be a bool, got {compile_step!r}")
+        self.compile_step = compile_step
+        self._transition: Any = None  # transition, or its compiled form (at the first step)
         limit_deg = math.degrees(self.params.angle_limit)
 
         n = self.params.batch_size
@@ -591,21 +602,27 @@ class QuadrotorAttitudeEnv(EnvBase):
         if self.models.disturbed:
             external = self.models.external_acceleration(tensordict, self._generator)
         p = self.params
-        attitude, rates = integrate(
+        if self._transition is None:
+            self._transition = compiled_transition() if self.compile_step else transition
+        attitude, rates, error, reward, step_count, terminated, truncated, obs = self._transition(
             tensordict.get(keys.ATTITUDE),
             tensordict.get(keys.RATES),
             throttle,
+            tensordict.get(keys.DESIRED_ATTITUDE),
+            tensordict.get(keys.STEP_COUNT),
             self.coefficients,
-            p.dt,
-            p.rate_limit,
-            p.integrator,
-            p.substeps,
             external,
+            self._obs_scale if self._plain else None,
+            dt=p.dt,
+            rate_limit=p.rate_limit,
+            integrator=p.integrator,
+            substeps=p.substeps,
+            alpha=self.alpha,
+            beta=self.beta,
+            angle_limit=p.angle_limit,
+            max_steps=self.max_steps,
         )
         desired = tensordict.get(keys.DESIRED_ATTITUDE)
-        error = attitude - desired
-        reward = rates.square().sum(-1, keepdim=True).mul_(-self.beta)
-        reward.sub_(error.norm(dim=-1, keepdim=True), alpha=self.alpha)  # Eq. 18
         if self.action_rate_penalty > 0:
             change = (command - tensordict.get(keys.COMMANDED_ACTION)).abs().sum(-1, keepdim=True)
             reward.sub_(change, alpha=self.action_rate_penalty)
@@ -613,16 +630,11 @@ class QuadrotorAttitudeEnv(EnvBase):
         if self.hover_penalty > 0:
             offset = command.mean(-1, keepdim=True) - self.hover_throttle
             reward.sub_(offset.abs(), alpha=self.hover_penalty)
-        step_count = tensordict.get(keys.STEP_COUNT) + 1
-        terminated = attitude.abs().amax(-1, keepdim=True) > p.angle_limit
-        truncated = step_count >= self.max_steps
         # on CPU one reduction is cheaper than the penalty's four ops; on CUDA avoid the sync
         if self.device.type != "cpu" or bool(terminated.any()):
             reward = reward - terminated * self._penalty(step_count)
-        if self._plain:
-            sensed: dict[Any, Any] = {
-                keys.OBSERVATION: torch.cat((error, rates), dim=-1).mul_(self._obs_scale)
-            }
+        if obs is not None:  # the paper's model: the observation came with the transition
+            sensed: dict[Any, Any] = {keys.OBSERVATION: obs}
         else:
             for key in (keys.DISTURBANCE_TORQUE, keys.SENSOR_BIAS):  # constant per episode
                 value = tensordict.get(key, None)
@@ -684,6 +696,65 @@ class QuadrotorAttitudeEnv(EnvBase):
     def termination_penalty_per_step(self) -> float:
         """Worst in-envelope step reward magnitude used by the automatic penalty."""
         return self.worst_step_reward
+
+
+def transition(
+    attitude: torch.Tensor,
+    rates: torch.Tensor,
+    throttle: torch.Tensor,
+    desired: torch.Tensor,
+    step_count: torch.Tensor,
+    coefficients: DynamicsCoefficients,
+    external: torch.Tensor | None,
+    obs_scale: torch.Tensor | None,
+    *,
+    dt: float,
+    rate_limit: float,
+    integrator: str,
+    substeps: int,
+    alpha: float,
+    beta: float,
+    angle_limit: float,
+    max_steps: int,
+) -> tuple[Any, ...]:
+    """The arithmetic of one env step, as a pure function of tensors (what
+    ``compile_step`` compiles): Eq. (4) under the applied ``throttle``, the attitude error,
+    the Eq. (18) reward ``-alpha |e| - beta |rates|^2`` (before the termination penalty and
+    the action-rate term), the step count, termination (any angle outside
+    ``+-angle_limit``) and truncation (``max_steps``).
+
+    Args:
+        attitude, rates, desired: ``(N, 3)`` rad, rad/s, rad. throttle: ``(N, 4)``
+            applied throttle in [0, 1]. step_count: ``(N, 1)`` int64 steps taken.
+        coefficients: the folded airframe (Eq. 3). external: ``(N, 3)`` rad/s^2 or None.
+        obs_scale: ``(6,)`` observation scale, or None to leave the observation out
+            (a sensor model builds it instead).
+
+    Returns:
+        ``(attitude, rates, error, reward, step_count, terminated, truncated, obs)``:
+        ``(N, 3)``, ``(N, 3)``, ``(N, 3)``, ``(N, 1)``, ``(N, 1)`` int64, ``(N, 1)`` bool,
+        ``(N, 1)`` bool and ``(N, 6)`` (None without ``obs_scale``).
+    """
+    attitude, rates = integrate(
+        attitude, rates, throttle, coefficients, dt, rate_limit, integrator, substeps, external
+    )
+    error = attitude - desired
+    reward = rates.square().sum(-1, keepdim=True).mul_(-beta)
+    reward.sub_(error.norm(dim=-1, keepdim=True), alpha=alpha)  # Eq. 18
+    step_count = step_count + 1
+    terminated = attitude.abs().amax(-1, keepdim=True) > angle_limit
+    truncated = step_count >= max_steps
+    obs = None
+    if obs_scale is not None:
+        obs = torch.cat((error, rates), dim=-1).mul_(obs_scale)
+    return attitude, rates, error, reward, step_count, terminated, truncated, obs
+
+
+@functools.cache
+def compiled_transition() -> Any:
+    """:func:`transition` through ``torch.compile``, one wrapper per process (its compiled
+    graphs, one per shape, dtype and device, are shared by every env)."""
+    return torch.compile(transition)
 
 
 def _check_nonneg(name: str, value: float) -> None:

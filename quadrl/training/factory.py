@@ -106,6 +106,7 @@ def make_base_env(
         "action_rate_penalty": cfg.action_rate_penalty,
         "hover_penalty": cfg.hover_penalty,
         "stagger_start": cfg.stagger_start,
+        "compile_step": cfg.compile,
     }
     kwargs.update(env_overrides)
     overrides = dict(params_overrides or {})
