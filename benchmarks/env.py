@@ -117,8 +117,8 @@ def bench_raw(n: int, steps: int, repeats: int, compiled: bool = False):
     return rate(n, steps, time_runs(run, repeats)), first
 
 
-def bench_rollout(n: int, steps: int, repeats: int, sas: bool, fused: bool = False):
-    env = make_env(n, sas, fused)
+def bench_rollout(n: int, steps: int, repeats: int, sas: bool, fused: bool = False, **kwargs):
+    env = make_env(n, sas, fused, **kwargs)
     action = zeros(n, 4) if sas else torch.full((n, 4), 0.5, device=DEVICE)
     policy = fixed_policy(action)
     return rate(
@@ -344,6 +344,7 @@ def goal_lines(results: dict[int, dict[str, tuple[float, float]]]) -> list[str]:
         for col in (
             "env + SAS (TransformedEnv)",
             "env + SAS (fused)",
+            "fused, compiled step",
             "env + SAS (fused), Collector",
         ):
             if col not in r:
@@ -392,6 +393,7 @@ def main(argv: Sequence[str] | None = None) -> str:
         cols += ["env + SAS (fused), Collector"]
     if args.compile:
         cols.insert(1, "raw, torch.compile")
+        cols.insert(cols.index("env + SAS (fused)") + 1, "fused, compiled step")
     cols += ["fused, time-first stack", "SAS math, plain loop"]
     if args.compile:
         cols.append("SAS math, plain loop, compiled")
@@ -408,6 +410,10 @@ def main(argv: Sequence[str] | None = None) -> str:
         r["env"] = bench_rollout(n, steps, args.repeats, sas=False)
         r["env + SAS (TransformedEnv)"] = bench_rollout(n, steps, args.repeats, sas=True)
         r["env + SAS (fused)"] = bench_rollout(n, steps, args.repeats, sas=True, fused=True)
+        if args.compile:  # env.compile: the step's arithmetic compiled (warm-up compiles it)
+            r["fused, compiled step"] = bench_rollout(
+                n, steps, args.repeats, sas=True, fused=True, compile_step=True
+            )
         if args.collector:
             r["env + SAS (fused), Collector"] = bench_collector(n, steps, args.repeats, fused=True)
         r["fused, time-first stack"] = bench_time_first_loop(n, steps, args.repeats)
@@ -429,7 +435,9 @@ def main(argv: Sequence[str] | None = None) -> str:
         "`quadrl.dynamics.integrate` in a Python loop for the raw column; the Collector "
         'column gathers `frames_per_batch = envs x steps` per batch; "fused" is the SAS law '
         "inside the env step (`QuadrotorAttitudeEnv.fuse_sas`, the training default, the same "
-        'numbers as the transform); "time-first stack" is the fused env in `rollout`\'s own '
+        'numbers as the transform); "compiled step" adds `env.compile` (the step\'s '
+        "arithmetic through `torch.compile`, compiled in the warm-up run); "
+        '"time-first stack" is the fused env in `rollout`\'s own '
         "loop with the result stacked (T, N) instead of (N, T); "
         '"plain loop" is the SAS env\'s arithmetic without TensorDict or TorchRL.',
         "",

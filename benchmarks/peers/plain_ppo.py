@@ -58,77 +58,88 @@ class Agent(nn.Module):
         return torch.distributions.Normal(self.mean(obs), 0.5 * self.log_std.exp())
 
 
-def train(
-    cfg: TrainConfig,
-    callback: Callable[[dict[str, float], Agent], bool] | None = None,
-) -> dict[str, float]:
-    """Train on ``cfg``'s task and hyperparameters; ``callback(stats, agent)`` after every
-    iteration, True stops. Returns the last iteration's stats."""
-    if cfg.sas.enabled or cfg.algo.loss != "clip":
-        raise ValueError("the plain-torch peer implements only plain PPO without SAS")
-    torch.manual_seed(cfg.seed)
-    apply_threads(cfg.torch_threads)
-    a, n_envs = cfg.algo, cfg.env.num_envs
-    n_steps = cfg.collector.frames_per_batch // n_envs  # rollout length per env
-    batch = n_envs * n_steps
-    minibatch = batch // a.num_minibatches
-    n_iters = max(1, math.ceil(cfg.collector.total_frames / batch))
+class PlainPPO:
+    """The peer's training state and the three phases of one iteration, on plain tensors:
+    :meth:`collect` (``n_steps`` x ``n_envs`` transitions), :meth:`advantages` (GAE) and
+    :meth:`update` (``num_epochs`` x ``num_minibatches`` gradient steps). :func:`train`
+    runs them in a loop; ``benchmarks/paired.py`` times them against quadrl's."""
 
-    env = BatchedAttitudeEnv(cfg.env, seed=cfg.seed)
-    agent = Agent(cfg.model.hidden, cfg.model.init_std)
-    optim = torch.optim.Adam(agent.parameters(), lr=cfg.optim.lr, eps=cfg.optim.eps)
-    # optim.max_grad_norm: null = no clipping (regime=disc), as in quadrl's loop
-    max_norm = math.inf if cfg.optim.max_grad_norm is None else cfg.optim.max_grad_norm
+    def __init__(self, cfg: TrainConfig) -> None:
+        if cfg.sas.enabled or cfg.algo.loss != "clip":
+            raise ValueError("the plain-torch peer implements only plain PPO without SAS")
+        torch.manual_seed(cfg.seed)
+        apply_threads(cfg.torch_threads)
+        self.cfg = cfg
+        self.n_envs = n_envs = cfg.env.num_envs
+        self.n_steps = n_steps = cfg.collector.frames_per_batch // n_envs  # per env
+        self.batch = n_envs * n_steps
+        self.minibatch = self.batch // cfg.algo.num_minibatches
+        self.n_iters = max(1, math.ceil(cfg.collector.total_frames / self.batch))
 
-    obs_buf = torch.zeros(n_steps, n_envs, 6)
-    final_obs_buf = torch.zeros(n_steps, n_envs, 6)
-    act_buf = torch.zeros(n_steps, n_envs, 4)
-    logp_buf = torch.zeros(n_steps, n_envs)
-    rew_buf = torch.zeros(n_steps, n_envs)
-    term_buf = torch.zeros(n_steps, n_envs)
-    done_buf = torch.zeros(n_steps, n_envs)
+        self.env = BatchedAttitudeEnv(cfg.env, seed=cfg.seed)
+        self.agent = Agent(cfg.model.hidden, cfg.model.init_std)
+        self.optim = torch.optim.Adam(self.agent.parameters(), lr=cfg.optim.lr, eps=cfg.optim.eps)
+        # optim.max_grad_norm: null = no clipping (regime=disc), as in quadrl's loop
+        mg = cfg.optim.max_grad_norm
+        self.max_norm = math.inf if mg is None else mg
 
-    obs = env.reset()
-    ep_return = torch.zeros(n_envs)
-    start, frames, stats = time.perf_counter(), 0, {}
-    for iteration in range(1, n_iters + 1):
-        if cfg.optim.anneal_lr:
-            optim.param_groups[0]["lr"] = cfg.optim.lr * (1.0 - (iteration - 1) / n_iters)
+        self.obs_buf = torch.zeros(n_steps, n_envs, 6)
+        self.final_obs_buf = torch.zeros(n_steps, n_envs, 6)
+        self.act_buf = torch.zeros(n_steps, n_envs, 4)
+        self.logp_buf = torch.zeros(n_steps, n_envs)
+        self.rew_buf = torch.zeros(n_steps, n_envs)
+        self.term_buf = torch.zeros(n_steps, n_envs)
+        self.done_buf = torch.zeros(n_steps, n_envs)
+        self.adv = torch.zeros(n_steps, n_envs)
+        self.returns = torch.zeros(n_steps, n_envs)
 
-        # ---- collect n_steps x n_envs transitions
-        t_collect = time.perf_counter()
+        self.obs = self.env.reset()
+        self.ep_return = torch.zeros(n_envs)
+
+    @torch.no_grad()
+    def collect(self) -> list[Tensor]:
+        """``n_steps`` steps of every env into the buffers; the returns of the episodes
+        that ended."""
+        agent, env = self.agent, self.env
         finished = []
-        with torch.no_grad():
-            for t in range(n_steps):
-                dist = agent.dist(obs)
-                action = dist.sample()
-                obs_buf[t], act_buf[t] = obs, action
-                logp_buf[t] = dist.log_prob(action).sum(-1)
-                obs, reward, term, trunc, final_obs = env.step(action)
-                rew_buf[t], final_obs_buf[t] = reward, final_obs
-                term_buf[t], done_buf[t] = term.float(), (term | trunc).float()
-                ep_return += reward
-                done = term | trunc
-                if bool(done.any()):
-                    finished.append(ep_return[done].clone())
-                    ep_return = torch.where(done, 0.0, ep_return)
+        for t in range(self.n_steps):
+            dist = agent.dist(self.obs)
+            action = dist.sample()
+            self.obs_buf[t], self.act_buf[t] = self.obs, action
+            self.logp_buf[t] = dist.log_prob(action).sum(-1)
+            self.obs, reward, term, trunc, final_obs = env.step(action)
+            self.rew_buf[t], self.final_obs_buf[t] = reward, final_obs
+            self.term_buf[t], self.done_buf[t] = term.float(), (term | trunc).float()
+            self.ep_return += reward
+            done = term | trunc
+            if bool(done.any()):
+                finished.append(self.ep_return[done].clone())
+                self.ep_return = torch.where(done, 0.0, self.ep_return)
+        return finished
 
-            # ---- GAE: bootstrap from the pre-reset next state unless it terminated
-            values = agent.value(obs_buf)
-            next_values = agent.value(final_obs_buf)
-            delta = rew_buf + a.gamma * next_values * (1.0 - term_buf) - values
-            adv = torch.zeros_like(rew_buf)
-            last = torch.zeros(n_envs)
-            for t in reversed(range(n_steps)):
-                last = delta[t] + a.gamma * a.lmbda * (1.0 - done_buf[t]) * last
-                adv[t] = last
-            returns = adv + values
-        collect_time = time.perf_counter() - t_collect
+    @torch.no_grad()
+    def advantages(self) -> None:
+        """GAE: bootstrap from the pre-reset next state unless it terminated."""
+        a, agent = self.cfg.algo, self.agent
+        values = agent.value(self.obs_buf)
+        next_values = agent.value(self.final_obs_buf)
+        delta = self.rew_buf + a.gamma * next_values * (1.0 - self.term_buf) - values
+        adv = torch.zeros_like(self.rew_buf)
+        last = torch.zeros(self.n_envs)
+        for t in reversed(range(self.n_steps)):
+            last = delta[t] + a.gamma * a.lmbda * (1.0 - self.done_buf[t]) * last
+            adv[t] = last
+        self.adv, self.returns = adv, adv + values
 
-        # ---- num_epochs passes of num_minibatches minibatches
-        t_update = time.perf_counter()
-        b_obs, b_act = obs_buf.reshape(batch, 6), act_buf.reshape(batch, 4)
-        b_logp, b_adv, b_ret = logp_buf.reshape(-1), adv.reshape(-1), returns.reshape(-1)
+    def update(self) -> tuple[Tensor, Tensor]:
+        """``num_epochs`` passes of ``num_minibatches`` minibatches; the last minibatch's
+        policy and value losses."""
+        a, agent, optim = self.cfg.algo, self.agent, self.optim
+        batch, minibatch = self.batch, self.minibatch
+        b_obs, b_act = self.obs_buf.reshape(batch, 6), self.act_buf.reshape(batch, 4)
+        b_logp, b_adv = self.logp_buf.reshape(-1), self.adv.reshape(-1)
+        b_ret = self.returns.reshape(-1)
+        pg_loss = v_loss = torch.zeros(())
         for _ in range(a.num_epochs):
             perm = torch.randperm(batch)
             for k in range(a.num_minibatches):
@@ -146,9 +157,30 @@ def train(
                 loss = pg_loss + a.critic_coeff * v_loss - a.entropy_coeff * entropy
                 optim.zero_grad(set_to_none=True)
                 loss.backward()
-                nn.utils.clip_grad_norm_(agent.parameters(), max_norm)
+                nn.utils.clip_grad_norm_(agent.parameters(), self.max_norm)
                 optim.step()
-        frames += batch
+        return pg_loss, v_loss
+
+
+def train(
+    cfg: TrainConfig,
+    callback: Callable[[dict[str, float], Agent], bool] | None = None,
+) -> dict[str, float]:
+    """Train on ``cfg``'s task and hyperparameters; ``callback(stats, agent)`` after every
+    iteration, True stops. Returns the last iteration's stats."""
+    ppo = PlainPPO(cfg)
+    start, frames, stats = time.perf_counter(), 0, {}
+    for iteration in range(1, ppo.n_iters + 1):
+        if cfg.optim.anneal_lr:
+            lr = cfg.optim.lr * (1.0 - (iteration - 1) / ppo.n_iters)
+            ppo.optim.param_groups[0]["lr"] = lr
+        t_collect = time.perf_counter()
+        finished = ppo.collect()
+        ppo.advantages()
+        collect_time = time.perf_counter() - t_collect
+        t_update = time.perf_counter()
+        pg_loss, v_loss = ppo.update()
+        frames += ppo.batch
         stats = {
             "iteration": iteration,
             "frames": frames,
@@ -160,6 +192,6 @@ def train(
         }
         if finished:
             stats["return_mean"] = float(torch.cat(finished).mean())
-        if callback is not None and callback(stats, agent):
+        if callback is not None and callback(stats, ppo.agent):
             break
     return stats
