@@ -11,7 +11,7 @@ plain-torch peer's (:class:`benchmarks.peers.plain_ppo.PlainPPO`), same config.
 (:func:`quadrl.training.loop.collector_options`, a policy without ``"loc"`` / ``"scale"``)
 against TorchRL's defaults, collection only.
 
-    python -m benchmarks.paired --rounds 12 algo=ppo
+    python -m benchmarks.paired --rounds 12 --clock cpu algo=ppo
 """
 
 from __future__ import annotations
@@ -80,29 +80,37 @@ def peer_phases(ppo: PlainPPO) -> Phases:
     return {"collect": ppo.collect, "gae": ppo.advantages, "update": ppo.update}
 
 
-def run_round(phases: Phases) -> dict[str, float]:
+CLOCKS: dict[str, Callable[[], float]] = {"wall": time.perf_counter, "cpu": time.process_time}
+"""``cpu``: this process's CPU time, which leaves out the time spent waiting for a core
+while other processes run: far less noisy than wall-clock on a loaded machine (caches and
+memory bandwidth are still shared)."""
+
+
+def run_round(phases: Phases, clock: Callable[[], float] = time.perf_counter) -> dict[str, float]:
     out = {}
     for name, fn in phases.items():
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        out[name] = time.perf_counter() - t0
+        out[name] = clock() - t0
     out["total"] = sum(out.values())
     return out
 
 
-def paired(a: Phases, b: Phases, rounds: int, warmup: int = 2) -> list[str]:
-    """Interleaved rounds of ``a`` and ``b``; one line per phase."""
+def paired(a: Phases, b: Phases, rounds: int, warmup: int = 2, clock: str = "wall") -> list[str]:
+    """Interleaved rounds of ``a`` and ``b`` timed by ``clock`` (:data:`CLOCKS`); one line
+    per phase."""
+    tick = CLOCKS[clock]
     for _ in range(warmup):
-        run_round(a)
-        run_round(b)
+        run_round(a, tick)
+        run_round(b, tick)
     ra, rb = [], []
     for r in range(rounds):
         if r % 2:
-            ra.append(run_round(a))
-            rb.append(run_round(b))
+            ra.append(run_round(a, tick))
+            rb.append(run_round(b, tick))
         else:
-            rb.append(run_round(b))
-            ra.append(run_round(a))
+            rb.append(run_round(b, tick))
+            ra.append(run_round(a, tick))
     lines = []
     for name in ra[0]:
         ta, tb = [x[name] for x in ra], [x[name] for x in rb]
@@ -120,13 +128,14 @@ def main(argv: Sequence[str] | None = None) -> list[str]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--against", choices=("peer", "stock"), default="peer")
     ap.add_argument("--rounds", type=int, default=12)
+    ap.add_argument("--clock", choices=tuple(CLOCKS), default="wall")
     ap.add_argument("overrides", nargs="*", help="Hydra overrides (default algo=ppo)")
     args = ap.parse_args(argv)
     register_configs()
     overrides = ["algo=ppo", "torch_threads=1", *args.overrides]
     cfg, _ = compose_cfg([*overrides, "collector.total_frames=100000000"])
-    if cfg.torch_threads in (0, None):  # auto would follow the load: pin it for a pairing
-        torch.set_num_threads(1)
+    # both sides on the same, fixed thread count (auto would follow the load mid-pairing)
+    torch.set_num_threads(cfg.torch_threads or 1)
     if args.against == "peer":
         a, b = QuadrlIteration(cfg).phases(), peer_phases(PlainPPO(cfg))
         head = "A = quadrl, B = plain-torch peer"
@@ -135,8 +144,11 @@ def main(argv: Sequence[str] | None = None) -> list[str]:
         lean = QuadrlIteration(cfg)
         a, b = {"collect": stock.collect}, {"collect": lean.collect}
         head = "A = TorchRL's collector defaults, B = the loop's (collection only)"
-    lines = [f"{head}; overrides {overrides}; torch threads {torch.get_num_threads()}"]
-    lines += paired(a, b, args.rounds)
+    lines = [
+        f"{head}; {args.clock} clock; overrides {overrides}; "
+        f"torch threads {torch.get_num_threads()}"
+    ]
+    lines += paired(a, b, args.rounds, clock=args.clock)
     print("\n".join(lines))
     return lines
 

@@ -49,3 +49,14 @@ def test_bench_train_with_peers_runs_through_its_entry_point(tmp_path):
     for row in ("| ppo | 0/1 |", "| ppo_pd | 0/1 |", "| peer: plain-torch PPO | 0/1 |"):
         assert row in text
     assert "PD-III alone: MAE 0.00/0.00/0.00 deg" in text
+
+
+@pytest.mark.parametrize("against", ["peer", "stock"])
+def test_paired_phase_timing_runs_at_a_tiny_size(against):
+    from benchmarks import paired
+
+    tiny = ["env.num_envs=16", "collector.frames_per_batch=256"]
+    lines = paired.main(["--against", against, "--rounds", "2", *tiny])
+    phases = ("collect", "gae", "update", "total") if against == "peer" else ("collect", "total")
+    assert [line.split()[0] for line in lines[1:]] == list(phases)
+    assert all("A/B median" in line for line in lines[1:])
