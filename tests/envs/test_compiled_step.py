@@ -19,6 +19,13 @@ def test_compile_step_must_be_a_bool():
         EnvConfig(compile="yes")  # type: ignore[arg-type]
 
 
+def test_env_compile_reaches_the_env_the_factory_builds():
+    from quadrl.training.factory import make_base_env
+
+    assert make_base_env(EnvConfig(compile=True), num_envs=2).compile_step is True
+    assert make_base_env(EnvConfig(), num_envs=2).compile_step is False
+
+
 def test_the_eager_step_is_the_transition_function():
     # the env's step arithmetic is transition() itself (the function compile_step compiles)
     env = QuadrotorAttitudeEnv(8, seed=0)
