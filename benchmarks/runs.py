@@ -20,8 +20,8 @@ from tensordict.nn import TensorDictModule
 from benchmarks.peers import plain_ppo
 from benchmarks.threshold import Evaluator, describe
 from quadrl.config import TrainConfig
+from quadrl.policies import deterministic_policy
 from quadrl.training import loop
-from quadrl.training.checkpoint import deterministic_policy
 from quadrl.training.run import prepare
 
 CONF_DIR = str(Path(__file__).resolve().parents[1] / "conf")

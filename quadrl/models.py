@@ -8,6 +8,7 @@ The policy is a diagonal Gaussian in action units: ``loc = mid + half * net(obs)
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING, Any
 
 import torch
 from tensordict import NestedKey
@@ -17,6 +18,9 @@ from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
 
 from quadrl import keys
 from quadrl.distributions import gaussian_log_prob
+
+if TYPE_CHECKING:
+    from quadrl.config import ModelConfig
 
 INITS = ("orthogonal", "normal")
 
@@ -247,3 +251,14 @@ def input_dims(env) -> tuple[int, int]:
     obs = int(spec[keys.OBSERVATION].shape[-1])
     priv = int(spec[keys.PRIVILEGED].shape[-1]) if keys.PRIVILEGED in spec else 0
     return obs, priv
+
+
+def model_kwargs(cfg: ModelConfig) -> dict[str, Any]:
+    """:func:`build_actor`'s network arguments from ``cfg`` (``model.*``)."""
+    return {
+        "hidden": cfg.hidden,
+        "depth": cfg.depth,
+        "per_rotor": cfg.per_rotor,
+        "init": cfg.init,
+        "init_std": cfg.init_std,
+    }

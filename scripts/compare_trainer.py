@@ -35,11 +35,11 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repo root: benchmarks/
 from benchmarks import runs, threshold  # noqa: E402  (threshold, evaluator, config composition)
+from quadrl.checkpoint import CHECKPOINT_NAME  # noqa: E402
 from quadrl.config import register_configs  # noqa: E402
 from quadrl.integrations.torchrl_trainer import make_ppo_trainer  # noqa: E402
 from quadrl.results.machine import load_average  # noqa: E402
 from quadrl.training import loop  # noqa: E402
-from quadrl.training.checkpoint import CHECKPOINT_NAME  # noqa: E402
 
 register_configs()
 ALGO = "algo=ppo_dwc"

@@ -31,9 +31,9 @@ def main(argv: list[str]) -> int:
     except Exception as err:  # Hydra's override errors span lines; keep the first
         print(f"error: {str(err).strip().splitlines()[0]}", file=sys.stderr)
         return 2
+    from quadrl.checkpoint import resolve_checkpoint
     from quadrl.export import ExportError, export, load_spec
     from quadrl.export.verify import find_cc, max_error
-    from quadrl.training.checkpoint import resolve_checkpoint
 
     try:
         ckpt = resolve_checkpoint(cfg.checkpoint)  # type: ignore[arg-type]

@@ -17,9 +17,9 @@ LAYERS = [
     {"keys", "errors", "schema", "distributions", "results"},
     {"dynamics", "cli"},
     {"controllers", "rundir", "config"},
-    {"transforms", "sweeps"},
+    {"transforms", "sweeps", "checkpoint"},
     {"envs"},
-    {"models"},
+    {"models", "policies"},
     {"objectives"},
     {"training"},
     {"evaluation", "plotting"},
@@ -29,6 +29,10 @@ LAYERS = [
     {"apps.robust"},
 ]
 RANK = {pkg: i for i, layer in enumerate(LAYERS) for pkg in layer}
+
+# above training but independent of it: a trained policy comes from quadrl.policies and its
+# env from quadrl.envs.factory, so evaluating or exporting a checkpoint needs no training code
+NOT_TRAINING = ("evaluation", "export", "gym", "plotting")
 
 
 def _package(path: Path) -> str:
@@ -111,6 +115,19 @@ def test_the_applications_are_the_top_layer_and_no_library_module_imports_them()
         for target, line, _top, _checking, _src in _imports(path):
             assert not target.startswith("apps"), (
                 f"{path.relative_to(ROOT)}:{line}: the library imports quadrl.{target}"
+            )
+
+
+@pytest.mark.parametrize("pkg", NOT_TRAINING)
+def test_evaluation_and_export_do_not_import_training(pkg):
+    assert pkg in RANK and RANK[pkg] > RANK["training"]
+    files = [p for p in FILES if _package(p) == pkg]
+    assert files
+    for path in files:
+        # every import counts here: module-level, function-local and type-checking only
+        for target, line, _top, _checking, _src in _imports(path):
+            assert target != "training", (
+                f"{path.relative_to(ROOT)}:{line}: {pkg} imports quadrl.training"
             )
 
 

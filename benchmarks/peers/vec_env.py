@@ -20,8 +20,8 @@ from torch import Tensor
 
 from quadrl.config import EnvConfig
 from quadrl.dynamics import DynamicsCoefficients, integrate
+from quadrl.envs.factory import make_base_env, make_params
 from quadrl.envs.penalty import automatic_penalty, worst_step_reward
-from quadrl.training.factory import make_base_env, make_params
 
 
 class BatchedAttitudeEnv:

@@ -21,11 +21,11 @@ from quadrl.evaluation.report import format_table
 from quadrl.evaluation.results import EvalResult, MetricOptions
 from quadrl.evaluation.rollout import evaluate
 from quadrl.evaluation.scenarios import get_scenario
+from quadrl.policies import load_policy
 from quadrl.results.io import write_json
-from quadrl.training.checkpoint import load_policy
 
 if TYPE_CHECKING:
-    from quadrl.training.checkpoint import LoadedPolicy
+    from quadrl.policies import LoadedPolicy
 
 logger = logging.getLogger(__name__)
 
@@ -143,7 +143,7 @@ def end_of_training(
     ``<run_dir>/attitude_response.png`` (drawn from the saved trajectories).
 
     Args:
-        loaded: the trained policy (:func:`~quadrl.training.checkpoint.load_policy`).
+        loaded: the trained policy (:func:`~quadrl.policies.load_policy`).
         run_dir: the training run dir.
         device: torch device of the rollouts.
         plot: write the figure.

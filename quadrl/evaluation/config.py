@@ -18,6 +18,7 @@ import torch
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
+from quadrl.checkpoint import resolve_checkpoint
 from quadrl.config import (
     ConfigError,
     EnvConfig,
@@ -30,7 +31,6 @@ from quadrl.config import (
 from quadrl.evaluation.results import MetricOptions
 from quadrl.evaluation.scenarios import SCENARIOS, ScenarioConfig, ScenarioError, expand
 from quadrl.schema import doc
-from quadrl.training.checkpoint import resolve_checkpoint
 
 CONTROLLERS = ("policy", "pd", "pid")
 DTYPES = {"float64": torch.float64, "float32": torch.float32}

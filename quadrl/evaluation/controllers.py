@@ -4,7 +4,7 @@
   with a ``sas=`` preset; label ``pd-<preset>``).
 - :class:`PIDBaseline`: :class:`~quadrl.controllers.pid.PIDController` on the bare env
   (label ``pid``).
-- :class:`PolicyController`: a trained policy (:func:`~quadrl.training.checkpoint.load_policy`)
+- :class:`PolicyController`: a trained policy (:func:`~quadrl.policies.load_policy`)
   on an env with the SAS it was trained with (label = the trained variant).
 
 All three write throttles (or residuals, for a SAS policy) under ``"action"`` from the same
@@ -26,11 +26,11 @@ from quadrl.config import EnvConfig, SasConfig
 from quadrl.controllers.laws import PDGains
 from quadrl.controllers.pd import PDController
 from quadrl.controllers.pid import DEFAULT_PID_GAINS, PIDController
-from quadrl.training.factory import make_base_env, make_env
+from quadrl.envs.factory import make_base_env, make_env
 
 if TYPE_CHECKING:
     from quadrl.controllers.pid import PIDGains
-    from quadrl.training.checkpoint import LoadedPolicy
+    from quadrl.policies import LoadedPolicy
 
 
 class EvalController(Protocol):

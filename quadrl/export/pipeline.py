@@ -23,10 +23,11 @@ from torchrl.envs import (
 from torchrl.envs.transforms import VecNormV2
 
 from quadrl import keys
+from quadrl.checkpoint import load_checkpoint, resolve_checkpoint
+from quadrl.envs.factory import make_env
 from quadrl.export.spec import Affine, ControllerSpec, History, Mlp, Sas, Stage, observation_scale
 from quadrl.models import GaussianHead
-from quadrl.training.checkpoint import load_checkpoint, load_policy, resolve_checkpoint
-from quadrl.training.factory import make_env
+from quadrl.policies import load_policy
 from quadrl.transforms import StabilityAugmentationTransform
 
 
@@ -192,7 +193,7 @@ def load_spec(path: str | Path) -> ControllerSpec:
 
     Builds the training env from the checkpoint's config, loads its saved transform state
     (running normalisation statistics), and reads the actor through
-    :func:`quadrl.training.checkpoint.load_policy`.
+    :func:`quadrl.policies.load_policy`.
     """
     ckpt = resolve_checkpoint(path)
     loaded = load_policy(ckpt)

@@ -18,8 +18,8 @@ from torchrl.envs.utils import step_mdp
 
 from quadrl import keys
 from quadrl.config import EnvConfig, SasConfig
+from quadrl.envs.factory import make_env
 from quadrl.gym.config import env_config, sas_config
-from quadrl.training.factory import make_env
 
 INFO_KEYS = (keys.ATTITUDE, keys.RATES, keys.DESIRED_ATTITUDE, keys.APPLIED_ACTION)
 """Raw physical state reported in ``info`` (rad, rad/s, rad, throttle), see docs/spec.md."""
@@ -28,7 +28,7 @@ INFO_KEYS = (keys.ATTITUDE, keys.RATES, keys.DESIRED_ATTITUDE, keys.APPLIED_ACTI
 class AttitudeVectorEnv(VectorEnv):
     """``num_envs`` quadrotors stepped as one torch batch, numpy in and out.
 
-    The torch env is :func:`quadrl.training.factory.make_env` (the training env: the bare
+    The torch env is :func:`quadrl.envs.factory.make_env` (the training env: the bare
     :class:`~quadrl.envs.QuadrotorAttitudeEnv` plus the SAS transform when enabled), so the
     batch equals a TorchRL rollout of that env for the same seed and actions.
 

@@ -49,8 +49,9 @@ from torchrl.trainers.algorithms.configs.objectives import LossConfig
 from quadrl import config as qc
 from quadrl.controllers.laws import PRESETS
 from quadrl.envs import QuadrotorAttitudeEnv
-from quadrl.models import build_actor, build_critic
-from quadrl.training.factory import make_base_env, make_loss, make_sas, model_kwargs
+from quadrl.envs.factory import make_base_env, make_sas
+from quadrl.models import build_actor, build_critic, model_kwargs
+from quadrl.training.factory import make_loss
 
 __all__ = [
     "QuadrotorActorConfig",

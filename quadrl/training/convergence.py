@@ -17,8 +17,8 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from quadrl import keys
 from quadrl.config import EnvConfig, SasConfig
-from quadrl.training.checkpoint import deterministic_policy
-from quadrl.training.factory import make_env
+from quadrl.envs.factory import make_env
+from quadrl.policies import deterministic_policy
 
 
 def fixed_starts(num: int, range_deg: float, seed: int) -> torch.Tensor:
@@ -76,7 +76,7 @@ class ConvergenceEvaluator:
     @torch.no_grad()
     def __call__(self, actor: Any, obs_norm: dict[str, Any] | None = None) -> dict[str, float]:
         """Evaluate ``actor`` (its mean), with the observation normalisation ``obs_norm``
-        of the training env (see :func:`quadrl.training.checkpoint.deterministic_policy`)."""
+        of the training env (see :func:`quadrl.policies.deterministic_policy`)."""
         policy = deterministic_policy(actor, obs_norm)
         n = self.env.batch_size[0]
         alive = torch.ones(n, dtype=torch.bool, device=self.env.device)

@@ -25,12 +25,12 @@ from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacem
 from tqdm.auto import tqdm
 
 from quadrl import keys
+from quadrl.checkpoint import CHECKPOINT_NAME
 from quadrl.config import AlgoConfig, ConfigError, TrainConfig
 from quadrl.errors import CheckpointError
 from quadrl.models import collection_policy
 from quadrl.objectives import LOSS_KEYS, BatchReuseBuffer, ReuseSampler
 from quadrl.objectives.loss import IS_TRACE
-from quadrl.training.checkpoint import CHECKPOINT_NAME
 from quadrl.training.convergence import ConvergenceEvaluator
 from quadrl.training.episodes import EpisodeWindow
 from quadrl.training.factory import Learner, build_learner, make_reuse_buffer

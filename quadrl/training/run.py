@@ -21,9 +21,11 @@ from typing import Any
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import DictConfig, OmegaConf
 
+from quadrl.checkpoint import CHECKPOINT_NAME, load_checkpoint, resolve_checkpoint
 from quadrl.cli import one_line
 from quadrl.config import TrainConfig, flat_value, over_schema, to_train_config
 from quadrl.errors import ConfigError, RunDirError
+from quadrl.policies import load_policy
 from quadrl.rundir import (
     FAILED_NAME,
     STATUS_NAME,
@@ -31,12 +33,6 @@ from quadrl.rundir import (
     record_failure,
     remove_if_empty,
     write_status,
-)
-from quadrl.training.checkpoint import (
-    CHECKPOINT_NAME,
-    load_checkpoint,
-    load_policy,
-    resolve_checkpoint,
 )
 from quadrl.training.loop import TrainResult, resolve_device, train
 from quadrl.training.schedule import LinearDecay

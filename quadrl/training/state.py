@@ -23,14 +23,9 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.collectors import Collector
 
+from quadrl.checkpoint import CHECKPOINT_FORMAT, check_format, load_checkpoint, save_checkpoint
 from quadrl.errors import CheckpointError
 from quadrl.objectives import BatchReuseBuffer
-from quadrl.training.checkpoint import (
-    CHECKPOINT_FORMAT,
-    check_format,
-    load_checkpoint,
-    save_checkpoint,
-)
 from quadrl.training.episodes import EpisodeWindow
 from quadrl.training.factory import Learner
 from quadrl.training.schedule import LinearDecay

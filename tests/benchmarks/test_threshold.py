@@ -14,11 +14,11 @@ from tensordict.nn import TensorDictModule
 from benchmarks import threshold
 from benchmarks.peers.vec_env import BatchedAttitudeEnv, check_against_quadrl
 from quadrl.controllers.laws import get_preset
+from quadrl.envs.factory import make_base_env
 from quadrl.evaluation.controllers import PDBaseline
 from quadrl.evaluation.rollout import evaluate
 from quadrl.evaluation.scenarios import expand, get_scenario
 from quadrl.results import metrics
-from quadrl.training.factory import make_base_env
 
 
 def _constant(throttle: list[float]) -> TensorDictModule:

@@ -20,7 +20,7 @@ def test_compile_step_must_be_a_bool():
 
 
 def test_env_compile_reaches_the_env_the_factory_builds():
-    from quadrl.training.factory import make_base_env
+    from quadrl.envs.factory import make_base_env
 
     assert make_base_env(EnvConfig(compile=True), num_envs=2).compile_step is True
     assert make_base_env(EnvConfig(), num_envs=2).compile_step is False

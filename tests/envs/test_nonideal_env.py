@@ -14,8 +14,8 @@ from quadrl import keys
 from quadrl.config import EnvConfig, ParamsConfig, SasConfig
 from quadrl.dynamics import NonidealParams, QuadrotorParams
 from quadrl.envs import QuadrotorAttitudeEnv
+from quadrl.envs.factory import make_env
 from quadrl.models import build_actor, build_critic, input_dims
-from quadrl.training.factory import make_env
 
 N = 6
 ALL_ON = NonidealParams(

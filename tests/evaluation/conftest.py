@@ -10,8 +10,8 @@ from omegaconf import OmegaConf
 
 from quadrl.config import EnvConfig, SasConfig, TrainConfig
 from quadrl.controllers.laws import get_preset
-from quadrl.models import build_actor
-from quadrl.training.factory import make_env, model_kwargs
+from quadrl.envs.factory import make_env
+from quadrl.models import build_actor, model_kwargs
 
 
 def write_checkpoint(

@@ -20,6 +20,7 @@ import torch
 from quadrl.config import EnvConfig, ParamsConfig, TrainConfig
 from quadrl.controllers.laws import get_preset
 from quadrl.controllers.pd import PDController
+from quadrl.envs.factory import make_base_env
 from quadrl.evaluation import (
     SCENARIOS,
     PDBaseline,
@@ -28,9 +29,8 @@ from quadrl.evaluation import (
     evaluate,
 )
 from quadrl.evaluation.rollout import rollout
+from quadrl.policies import LoadedPolicy, load_policy
 from quadrl.results.io import to_jsonable
-from quadrl.training.checkpoint import LoadedPolicy, load_policy
-from quadrl.training.factory import make_base_env
 
 PD1 = PDBaseline(get_preset("param_i"), "param_i")
 PD3 = PDBaseline(get_preset("param_iii"), "param_iii")

@@ -13,14 +13,14 @@ import torch
 
 from quadrl.config import EnvConfig
 from quadrl.controllers.laws import get_preset
+from quadrl.envs.factory import make_env
 from quadrl.evaluation import end_of_training
 from quadrl.evaluation.controllers import PDBaseline, PIDBaseline, PolicyController
 from quadrl.evaluation.rollout import evaluate
 from quadrl.evaluation.scenarios import SCENARIOS, ScenarioConfig
-from quadrl.models import build_actor
+from quadrl.models import build_actor, model_kwargs
+from quadrl.policies import load_policy
 from quadrl.results.io import PER_AXIS_METRICS, PER_RUN_METRICS, Trajectories, read_summary
-from quadrl.training.checkpoint import load_policy
-from quadrl.training.factory import make_env, model_kwargs
 
 PD3 = PDBaseline(get_preset("param_iii"), "param_iii")
 

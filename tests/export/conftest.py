@@ -11,9 +11,9 @@ import torch
 from omegaconf import OmegaConf
 
 from quadrl.config import TrainConfig
+from quadrl.envs.factory import make_env
 from quadrl.gym import sas_config
-from quadrl.models import build_actor
-from quadrl.training.factory import make_env, model_kwargs
+from quadrl.models import build_actor, model_kwargs
 
 
 def scaled_checkpoint(path: Path, sas: str | None, scale: float, seed: int = 0) -> Path:

@@ -14,6 +14,7 @@ import pytest
 import torch
 
 from quadrl import keys
+from quadrl.envs.factory import make_base_env
 from quadrl.evaluation.scenarios import get_scenario
 from quadrl.export import ReferenceController, export, load_spec
 from quadrl.export.verify import (
@@ -25,8 +26,7 @@ from quadrl.export.verify import (
     run_onnx,
     run_torchscript,
 )
-from quadrl.training.checkpoint import load_policy
-from quadrl.training.factory import make_base_env
+from quadrl.policies import load_policy
 
 ROOT = Path(__file__).resolve().parents[2]
 needs_cc = pytest.mark.skipif(find_cc() is None, reason="no C compiler (cc, gcc, clang) on PATH")

@@ -11,13 +11,13 @@ from torchrl.envs.transforms import VecNormV2
 
 from quadrl import keys
 from quadrl.config import EnvConfig
+from quadrl.envs.factory import make_base_env, make_sas
 from quadrl.export import ControllerSpec, ExportError, ReferenceController, export, spec_from_env
 from quadrl.export.pipeline import find_head, mlp_from_head
 from quadrl.export.verify import CController, find_cc, max_error
 from quadrl.gym import sas_config
 from quadrl.models import build_actor
-from quadrl.training.checkpoint import deterministic_policy
-from quadrl.training.factory import make_base_env, make_sas
+from quadrl.policies import deterministic_policy
 
 N, T = 128, 24
 TASK = EnvConfig(

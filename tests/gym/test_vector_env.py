@@ -9,8 +9,8 @@ from gymnasium.vector import AutoresetMode
 
 from quadrl import keys
 from quadrl.config import ConfigError, EnvConfig, SasConfig
+from quadrl.envs.factory import make_env
 from quadrl.gym import AttitudeVectorEnv, sas_config
-from quadrl.training.factory import make_env
 
 N, T = 16, 40
 # 8-step episodes from wide starts under random throttles: both truncations and

@@ -8,7 +8,7 @@ import sys
 import pytest
 
 from quadrl.integrations.torchrl_trainer import make_ppo_trainer
-from quadrl.training.checkpoint import deterministic_policy
+from quadrl.policies import deterministic_policy
 
 from .conftest import ROOT
 

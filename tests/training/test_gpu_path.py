@@ -10,8 +10,9 @@ import torch
 from tensordict.nn import set_interaction_type
 from torchrl.envs.utils import ExplorationType
 
+from quadrl.envs.factory import make_env
 from quadrl.models import build_actor, build_critic, collection_policy
-from quadrl.training.factory import make_env, make_loss
+from quadrl.training.factory import make_loss
 from quadrl.training.loop import train
 from quadrl.training.run import prepare
 

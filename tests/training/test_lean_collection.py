@@ -11,10 +11,10 @@ import pytest
 import torch
 
 from quadrl import keys
+from quadrl.checkpoint import load_checkpoint
 from quadrl.models import collection_policy
 from quadrl.objectives import LOSS_KEYS
 from quadrl.training import loop
-from quadrl.training.checkpoint import load_checkpoint
 from quadrl.training.loop import train
 from quadrl.training.run import prepare
 

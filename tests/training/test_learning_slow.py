@@ -6,7 +6,7 @@ import pytest
 import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from quadrl.training.checkpoint import load_policy
+from quadrl.policies import load_policy
 from quadrl.training.loop import train
 from quadrl.training.run import prepare
 

@@ -9,8 +9,9 @@ import math
 import pytest
 import torch
 
+from quadrl.checkpoint import load_checkpoint
 from quadrl.config import ConfigError
-from quadrl.training.checkpoint import load_checkpoint, load_policy
+from quadrl.policies import load_policy
 from quadrl.training.loop import train
 from quadrl.training.run import prepare
 
@@ -122,8 +123,8 @@ def test_normalisation_survives_save_and_resume_and_the_policy_applies_it(
     head = load_checkpoint(tmp_path)
     from tensordict import TensorDict
 
-    from quadrl.models import build_actor
-    from quadrl.training.factory import make_env, model_kwargs
+    from quadrl.envs.factory import make_env
+    from quadrl.models import build_actor, model_kwargs
 
     env = make_env(typed.env, typed.sas, num_envs=1, track_returns=False, normalize=False)
     actor = build_actor(env.action_spec, **model_kwargs(typed.model))
@@ -147,9 +148,9 @@ def test_convergence_evaluation_is_logged_every_k_iterations(compose_cfg, tiny, 
 
 
 def test_convergence_evaluation_is_deterministic_and_fixed(compose_cfg):
+    from quadrl.envs.factory import make_env
     from quadrl.models import build_actor
     from quadrl.training.convergence import ConvergenceEvaluator, fixed_starts
-    from quadrl.training.factory import make_env
 
     typed = prepare(compose_cfg("algo=ppo", "env.episode_length_s=0.5"))[0]
     starts = fixed_starts(64, 40.0, 12345)

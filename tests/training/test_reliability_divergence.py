@@ -16,9 +16,10 @@ import torch
 from torch import nn
 
 import quadrl.training.loop as loop
+from quadrl.checkpoint import load_checkpoint
 from quadrl.cli import call
 from quadrl.errors import DivergenceError
-from quadrl.training.checkpoint import load_checkpoint, load_policy
+from quadrl.policies import load_policy
 from quadrl.training.guard import check_finite
 from quadrl.training.run import run
 from quadrl.training.sweep import run_job

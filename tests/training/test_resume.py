@@ -22,7 +22,7 @@ import pytest
 import torch
 
 from quadrl import keys
-from quadrl.training.checkpoint import load_checkpoint
+from quadrl.checkpoint import load_checkpoint
 from quadrl.training.loop import train
 from quadrl.training.run import prepare
 

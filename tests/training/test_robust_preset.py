@@ -9,7 +9,8 @@ from torchrl.envs.utils import check_env_specs
 from quadrl import keys
 from quadrl.config import ConfigError
 from quadrl.dynamics.randomization import overlapping, parse_distribution
-from quadrl.training.factory import build_learner, make_env
+from quadrl.envs.factory import make_env
+from quadrl.training.factory import build_learner
 from quadrl.training.loop import train
 from quadrl.training.run import prepare
 from quadrl.transforms import StabilityAugmentationTransform

@@ -11,9 +11,10 @@ import logging
 import pytest
 import torch
 
+from quadrl.checkpoint import load_checkpoint
 from quadrl.errors import CheckpointError, ConfigError, DataError, RunDirError
+from quadrl.policies import load_policy
 from quadrl.rundir import RunDir
-from quadrl.training.checkpoint import load_checkpoint, load_policy
 from quadrl.training.logger import truncate_csv
 from quadrl.training.run import RUN_ARTEFACTS, prepare, run
 

@@ -16,7 +16,7 @@ from pathlib import Path
 import torch
 import yaml
 
-from quadrl.training.checkpoint import load_checkpoint
+from quadrl.checkpoint import load_checkpoint
 from quadrl.training.loop import train
 from quadrl.training.run import prepare
 

@@ -10,9 +10,10 @@ from pathlib import Path
 import pytest
 import torch
 
+from quadrl.envs.factory import make_env
 from quadrl.models import build_actor, build_critic
 from quadrl.training import threads
-from quadrl.training.factory import make_env, make_loss
+from quadrl.training.factory import make_loss
 from quadrl.training.run import prepare
 
 ROOT = Path(__file__).resolve().parents[2]

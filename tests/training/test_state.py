@@ -8,9 +8,9 @@ import pytest
 import torch
 from tensordict import TensorDict
 
+from quadrl.checkpoint import CHECKPOINT_FORMAT, load_checkpoint
 from quadrl.errors import CheckpointError
 from quadrl.objectives import BatchReuseBuffer
-from quadrl.training.checkpoint import CHECKPOINT_FORMAT, load_checkpoint
 from quadrl.training.episodes import EpisodeWindow
 from quadrl.training.state import TrainState
 

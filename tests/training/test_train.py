@@ -7,7 +7,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from quadrl.training.checkpoint import load_checkpoint, load_policy
+from quadrl.checkpoint import load_checkpoint
+from quadrl.policies import load_policy
 from quadrl.training.loop import train
 from quadrl.training.run import prepare
 

@@ -10,7 +10,7 @@ import torch
 from tensordict import TensorDict
 
 from quadrl.config import EnvConfig, SasConfig
-from quadrl.training.factory import make_env
+from quadrl.envs.factory import make_env
 from quadrl.transforms.normalization import ObservationNormalizer, ReturnScaling
 
 

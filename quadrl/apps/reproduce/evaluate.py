@@ -24,6 +24,7 @@ from quadrl.controllers.laws import get_preset
 from quadrl.evaluation.controllers import PDBaseline, PIDBaseline, PolicyController
 from quadrl.evaluation.rollout import evaluate
 from quadrl.evaluation.scenarios import ScenarioConfig
+from quadrl.policies import load_policy
 from quadrl.results.io import (
     PER_AXIS_METRICS,
     PER_RUN_METRICS,
@@ -32,7 +33,6 @@ from quadrl.results.io import (
     write_metrics_csv,
 )
 from quadrl.results.stats import aggregate
-from quadrl.training.checkpoint import load_policy
 
 log = logging.getLogger(__name__)
 

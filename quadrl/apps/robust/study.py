@@ -17,7 +17,7 @@ from quadrl.apps.robust.spec import BASELINES, VARIANTS, RobustSpec, scenarios
 from quadrl.controllers.laws import get_preset
 from quadrl.evaluation.controllers import PDBaseline, PIDBaseline, PolicyController
 from quadrl.evaluation.rollout import evaluate
-from quadrl.training.checkpoint import load_policy
+from quadrl.policies import load_policy
 
 log = logging.getLogger(__name__)
 ROOT = Path(__file__).resolve().parents[3]
