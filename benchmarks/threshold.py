@@ -28,10 +28,10 @@ from quadrl.config import EnvConfig, SasConfig, TrainConfig
 from quadrl.controllers.laws import get_preset
 from quadrl.envs.factory import make_env
 from quadrl.evaluation.controllers import EvalController, PDBaseline
-from quadrl.evaluation.results import MetricOptions
 from quadrl.evaluation.rollout import evaluate
 from quadrl.evaluation.scenarios import ScenarioConfig
 from quadrl.results import metrics
+from quadrl.results.scoring import MetricOptions
 
 TRACK_START_DEG = (-30.0, -20.0, -10.0)
 N_RANDOM, RANDOM_RANGE_DEG, EVAL_SEED = 20, 40.0, 2024

@@ -35,10 +35,10 @@ from quadrl.config import EnvConfig
 from quadrl.controllers import DEFAULT_PID_GAINS, PDController, PIDController, PIDGains
 from quadrl.envs.attitude import QuadrotorAttitudeEnv
 from quadrl.envs.factory import make_base_env
-from quadrl.evaluation.results import MetricOptions
 from quadrl.evaluation.rollout import evaluate
 from quadrl.evaluation.scenarios import ScenarioConfig, ScenarioParams
 from quadrl.results import metrics
+from quadrl.results.scoring import MetricOptions
 
 DURATION_S = 10.0
 TAIL_S = 2.0  # steady-state window at the end of every run

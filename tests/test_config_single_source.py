@@ -77,7 +77,7 @@ def test_env_default_file_holds_nothing():
 
 def test_metrics_config_defaults_are_the_metric_options_defaults():
     from quadrl.evaluation.config import MetricsConfig
-    from quadrl.evaluation.results import MetricOptions
+    from quadrl.results.scoring import MetricOptions
 
     assert MetricsConfig().options() == MetricOptions()
     names = {f.name for f in dataclasses.fields(MetricOptions)}

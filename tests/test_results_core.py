@@ -39,11 +39,18 @@ DEFINITIONS = {
     "quadrl.results.stats": ("student_t_quantile", "aggregate", "t_interval", "Interval"),
     "quadrl.results.machine": ("machine_info", "machine_line", "cpu_model", "load_average"),
     "quadrl.results.tables": ("md_table",),
+    "quadrl.results.scoring": ("MetricOptions", "compute_metrics", "EvalResult"),
 }
 
 # consumer module -> {attribute the consumer reaches a definition through: defining module}
 CONSUMERS = {
-    "quadrl.evaluation.results": {"m": "quadrl.results.metrics", "aggregate": None},
+    "quadrl.results.scoring": {"m": "quadrl.results.metrics", "aggregate": None},
+    "quadrl.evaluation.rollout": {
+        "EvalResult": None,
+        "MetricOptions": None,
+        "compute_metrics": None,
+    },
+    "quadrl.evaluation.config": {"MetricOptions": None},
     "quadrl.apps.reproduce.data": {"metrics": "quadrl.results.metrics"},
     "quadrl.apps.reproduce.evaluate": {},
     "quadrl.apps.reproduce.stats": {"t_interval": None, "Interval": None},
@@ -115,7 +122,7 @@ def test_results_core_imports_no_torch_and_no_higher_layer():
                 assert top != "quadrl" or m.startswith("quadrl.results"), (path.name, m)
     code = (
         "import sys, quadrl.results.metrics, quadrl.results.stats, quadrl.results.io, "
-        "quadrl.results.machine, quadrl.results.tables; "
+        "quadrl.results.machine, quadrl.results.tables, quadrl.results.scoring; "
         "print('torch' in sys.modules)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -4,9 +4,9 @@
 - :mod:`~quadrl.evaluation.scenarios`: scenario configs and their expansion into runs.
 - :mod:`~quadrl.evaluation.controllers`: PD, PID and trained-policy controllers.
 - :mod:`~quadrl.evaluation.rollout`: :func:`evaluate`, one batched rollout per scenario.
-- :mod:`~quadrl.evaluation.results`: the metrics of a batch (from
-  :mod:`quadrl.results.metrics`) and its saved outputs in the formats of
-  :mod:`quadrl.results.io` (``summary.json``, ``metrics.csv``, ``trajectories.npz``).
+- :mod:`~quadrl.results.scoring` (the results core, re-exported here): the metrics of a
+  batch and its saved outputs in the formats of :mod:`quadrl.results.io`
+  (``summary.json``, ``metrics.csv``, ``trajectories.npz``).
 - :mod:`~quadrl.evaluation.api`: :func:`end_of_training`, :func:`run_eval`.
 
 Names are imported lazily, so that reading result files (``results``) does not import
@@ -23,10 +23,10 @@ if TYPE_CHECKING:
     from quadrl.evaluation.api import end_of_training, run_eval, write_outputs
     from quadrl.evaluation.controllers import PDBaseline, PIDBaseline, PolicyController
     from quadrl.evaluation.report import format_table
-    from quadrl.evaluation.results import EvalResult, MetricOptions, compute_metrics
     from quadrl.evaluation.rollout import evaluate
     from quadrl.evaluation.scenarios import SCENARIOS, ScenarioConfig, get_scenario
     from quadrl.results.io import Trajectories, read_summary
+    from quadrl.results.scoring import EvalResult, MetricOptions, compute_metrics
 
 _EXPORTS = {
     "end_of_training": "api",
@@ -38,9 +38,9 @@ _EXPORTS = {
     "Trajectories": "quadrl.results.io",
     "read_summary": "quadrl.results.io",
     "format_table": "report",
-    "EvalResult": "results",
-    "MetricOptions": "results",
-    "compute_metrics": "results",
+    "EvalResult": "quadrl.results.scoring",
+    "MetricOptions": "quadrl.results.scoring",
+    "compute_metrics": "quadrl.results.scoring",
     "evaluate": "rollout",
     "SCENARIOS": "scenarios",
     "ScenarioConfig": "scenarios",

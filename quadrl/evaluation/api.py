@@ -18,11 +18,11 @@ from quadrl.evaluation.controllers import (
     PolicyController,
 )
 from quadrl.evaluation.report import format_table
-from quadrl.evaluation.results import EvalResult, MetricOptions
 from quadrl.evaluation.rollout import evaluate
 from quadrl.evaluation.scenarios import get_scenario
 from quadrl.policies import load_policy
 from quadrl.results.io import write_json
+from quadrl.results.scoring import EvalResult, MetricOptions
 
 if TYPE_CHECKING:
     from quadrl.policies import LoadedPolicy

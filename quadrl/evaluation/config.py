@@ -28,8 +28,8 @@ from quadrl.config import (
     register_configs,
     variant_name,
 )
-from quadrl.evaluation.results import MetricOptions
 from quadrl.evaluation.scenarios import SCENARIOS, ScenarioConfig, ScenarioError, expand
+from quadrl.results.scoring import MetricOptions
 from quadrl.schema import doc
 
 CONTROLLERS = ("policy", "pd", "pid")
@@ -81,7 +81,7 @@ _METRIC_DEFAULTS = {f.name: f.default for f in dataclasses.fields(MetricOptions)
 
 @dataclass
 class MetricsConfig:
-    """Metric settings, passed to :class:`~quadrl.evaluation.results.MetricOptions`, whose
+    """Metric settings, passed to :class:`~quadrl.results.scoring.MetricOptions`, whose
     defaults and checks these are (one source); this class adds the config's documentation."""
 
     band_deg: float = doc(

@@ -8,8 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from quadrl.evaluation.results import EvalResult
 from quadrl.results.io import AXES, run_metric
+from quadrl.results.scoring import EvalResult
 
 TABLE_METRICS = (
     ("steady_state_mae_deg", "MAE_ss [deg]", "{:.3f}"),

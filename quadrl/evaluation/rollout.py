@@ -30,9 +30,9 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from quadrl import keys
 from quadrl.config import EnvConfig
 from quadrl.evaluation.controllers import EvalController
-from quadrl.evaluation.results import EvalResult, MetricOptions, compute_metrics
 from quadrl.evaluation.scenarios import ScenarioConfig, ScenarioRuns, expand
 from quadrl.results.io import Trajectories
+from quadrl.results.scoring import EvalResult, MetricOptions, compute_metrics
 
 
 def rollout(env: EnvBase, policy: TensorDictModuleBase, num_steps: int) -> dict[str, torch.Tensor]:

@@ -12,4 +12,7 @@ describe results the same way:
   ``summary.json``, ``metrics.csv``).
 - :mod:`~quadrl.results.machine`: what machine a number was measured on.
 - :mod:`~quadrl.results.tables`: markdown tables.
+- :mod:`~quadrl.results.scoring`: every metric of a batch of trajectories
+  (:class:`~quadrl.results.scoring.MetricOptions`, ``compute_metrics``) and ``EvalResult``,
+  one controller in one scenario with its saved outputs.
 """

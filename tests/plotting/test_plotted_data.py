@@ -11,9 +11,9 @@ from matplotlib.colors import to_rgba
 from omegaconf import OmegaConf
 
 from quadrl.config import TrainConfig
-from quadrl.evaluation.results import EvalResult, compute_metrics
 from quadrl.plotting import bars, responses, robustness, training
 from quadrl.results.io import Trajectories, read_summary, run_metric, write_json
+from quadrl.results.scoring import EvalResult, compute_metrics
 
 DT = 0.02
 

@@ -169,7 +169,7 @@ def test_plotting_does_not_import_torch():
     import subprocess
 
     code = (
-        "import sys, quadrl.plotting, quadrl.results.io, quadrl.evaluation.results; "
+        "import sys, quadrl.plotting, quadrl.results.io, quadrl.results.scoring; "
         "print('torch' in sys.modules)"
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

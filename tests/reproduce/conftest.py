@@ -20,9 +20,9 @@ from quadrl.apps.reproduce.spec import NO_TRAJECTORIES, VARIANTS, StudySpec, mak
 from quadrl.apps.reproduce.sweep import discover_runs
 from quadrl.config import AlgoConfig, DwcConfig, SasConfig, TrainConfig
 from quadrl.controllers.laws import get_preset
-from quadrl.evaluation.results import EvalResult, compute_metrics
 from quadrl.evaluation.scenarios import expand
 from quadrl.results.io import Trajectories, write_json, write_metrics_csv
+from quadrl.results.scoring import EvalResult, compute_metrics
 
 FPB, ITERS, SEEDS = 32_768, 100, 3
 

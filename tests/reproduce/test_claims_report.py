@@ -64,8 +64,8 @@ def test_every_claim_gets_the_designed_verdict(study, expected_verdicts):
 
 def test_penalised_scores_count_a_crash_as_the_envelope_limit(study):
     from quadrl.apps.reproduce.data import penalised_scores
-    from quadrl.evaluation.results import EvalResult, compute_metrics
     from quadrl.results.io import Trajectories
+    from quadrl.results.scoring import EvalResult, compute_metrics
 
     t = np.arange(201) * 0.02  # 4 s
     att = np.zeros((2, 201, 3))
