@@ -14,8 +14,7 @@ import torch
 
 from quadrl.config import TrainConfig, load_train_config
 from quadrl.errors import CheckpointError, CheckpointNotFoundError
-
-CHECKPOINT_NAME = "checkpoint.pt"
+from quadrl.rundir import RunDir
 
 CHECKPOINT_FORMAT = 2
 """Layout version of the training checkpoints this quadrl writes (the ``"format"`` entry;
@@ -45,11 +44,11 @@ def resolve_checkpoint(path: str | Path) -> Path:
     """A checkpoint file, or a run dir holding ``checkpoint.pt``; clear error if missing."""
     p = Path(path).expanduser()
     if p.is_dir():
-        p = p / CHECKPOINT_NAME
+        p = RunDir(p).checkpoint
     if not p.is_file():
         raise CheckpointNotFoundError(
             f"checkpoint not found: {path!s} (expected a file or a run dir "
-            f"containing {CHECKPOINT_NAME})"
+            f"containing {RunDir.CHECKPOINT})"
         )
     return p
 

@@ -23,6 +23,7 @@ from quadrl.dynamics.nonideal import NonidealParams, check_value
 from quadrl.dynamics.params import ANGLE_LIMIT_DEG, RATE_LIMIT_DEG, QuadrotorParams
 from quadrl.dynamics.randomization import parse_distribution
 from quadrl.errors import ConfigError
+from quadrl.rundir import RunDir
 from quadrl.schema import did_you_mean, doc
 
 __all__ = [
@@ -1201,7 +1202,7 @@ def load_train_config(source: DictConfig | dict[str, Any] | str | Path) -> Train
     FileNotFoundError)."""
     if isinstance(source, str | Path):
         path = Path(source)
-        loaded = OmegaConf.load(path / "config.yaml" if path.is_dir() else path)
+        loaded = OmegaConf.load(RunDir(path).config if path.is_dir() else path)
         if not isinstance(loaded, DictConfig):
             raise ConfigError(f"{path} does not hold a config mapping")
         node = loaded

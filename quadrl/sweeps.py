@@ -25,7 +25,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from quadrl.cli import MAX_EXIT, debug_enabled, exit_code, on_failure, one_line
 from quadrl.errors import RunDirError
-from quadrl.rundir import FAILED_NAME, STATUS_NAME, RunDir, record_failure
+from quadrl.rundir import RunDir, record_failure
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
@@ -76,9 +76,7 @@ def _record_job_failure(
         if not rd.existing():
             record_failure(rd, err, overrides)
             if not expected:
-                (job_dir / FAILED_NAME).write_text(
-                    reason + "\n\n" + "".join(traceback.format_exception(err))
-                )
+                rd.failed.write_text(reason + "\n\n" + "".join(traceback.format_exception(err)))
     finally:
         rd.release()
 
@@ -86,7 +84,7 @@ def _record_job_failure(
 def read_status(job_dir: Path) -> dict[str, Any] | None:
     """A job dir's ``status.json``, None if absent or unreadable."""
     try:
-        data = json.loads((job_dir / STATUS_NAME).read_text())
+        data = json.loads(RunDir(job_dir).status.read_text())
     except (OSError, ValueError):
         return None
     return data if isinstance(data, dict) else None
@@ -109,7 +107,7 @@ def collect_jobs(sweep_dir: str | Path, columns: Sequence[str] = ()) -> list[dic
     for d in sorted(dirs, key=_job_key):
         status = read_status(d)
         if status is None:
-            failed = d / FAILED_NAME
+            failed = RunDir(d).failed
             reason = failed.read_text().strip().splitlines()[0] if failed.is_file() else ""
             status = {"status": "failed" if reason else "unknown", "reason": reason}
         elif status.get("status") == "running":

@@ -35,10 +35,10 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repo root: benchmarks/
 from benchmarks import runs, threshold  # noqa: E402  (threshold, evaluator, config composition)
-from quadrl.checkpoint import CHECKPOINT_NAME  # noqa: E402
 from quadrl.config import register_configs  # noqa: E402
 from quadrl.integrations.torchrl_trainer import make_ppo_trainer  # noqa: E402
 from quadrl.results.machine import load_average  # noqa: E402
+from quadrl.rundir import RunDir  # noqa: E402
 from quadrl.training import loop  # noqa: E402
 
 register_configs()
@@ -127,9 +127,9 @@ def child(path: str, run_dir: str, resume: bool, exact: bool, out: str) -> None:
     cfg, container = runs.compose_cfg(RESUME_SETTINGS)
     if path == "loop":
         if resume:
-            cfg.resume = str(Path(run_dir) / CHECKPOINT_NAME)
+            cfg.resume = str(RunDir(run_dir).checkpoint)
         loop.train(cfg, run_dir, container)
-        state = torch.load(Path(run_dir) / CHECKPOINT_NAME, weights_only=False)["loss"]
+        state = torch.load(RunDir(run_dir).checkpoint, weights_only=False)["loss"]
     else:
         trainer = make_ppo_trainer(cfg, run_dir, exact_resume=exact)
         if resume:
@@ -149,7 +149,7 @@ def _spawn(path: str, run_dir: Path, resume: bool, exact: bool, out: Path) -> su
 def _checkpoints(path: str, run_dir: Path) -> int:
     """How many checkpoints the child has written so far (from its iteration counter)."""
     if path == "loop":
-        f = run_dir / CHECKPOINT_NAME
+        f = RunDir(run_dir).checkpoint
         if not f.is_file():
             return 0
         try:
@@ -188,7 +188,7 @@ def resume_check(path: str, kill_after: int, exact: bool = True) -> dict[str, An
 
 def _size(run_dir: Path, path: str) -> float:
     if path == "loop":
-        files = [run_dir / CHECKPOINT_NAME]
+        files = [RunDir(run_dir).checkpoint]
     else:
         latest = sorted((run_dir / "checkpoints").glob("checkpoint-*"))[-1]
         files = [p for p in latest.rglob("*") if p.is_file()]

@@ -31,7 +31,8 @@ register_eval_configs()
 @hydra_errors("eval.py")
 @hydra.main(version_base="1.3", config_path="../conf", config_name="eval")
 def main(cfg: DictConfig) -> None:
-    from quadrl.apps.evaluate import EVAL_ARTEFACTS, evaluate_into
+    from quadrl.apps.evaluate import evaluate_into
+    from quadrl.rundir import RunDir
     from quadrl.sweeps import run_isolated
 
     hc = HydraConfig.get()
@@ -39,7 +40,10 @@ def main(cfg: DictConfig) -> None:
     overrides = list(hc.overrides.task)
     if hc.mode == RunMode.MULTIRUN:  # a failed job is recorded in its dir and the sweep goes on
         result = run_isolated(
-            lambda: evaluate_into(cfg, out_dir, overrides), out_dir, overrides, EVAL_ARTEFACTS
+            lambda: evaluate_into(cfg, out_dir, overrides),
+            out_dir,
+            overrides,
+            RunDir.EVAL_ARTEFACTS,
         )
         if result is None:
             return

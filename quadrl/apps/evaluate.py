@@ -23,8 +23,6 @@ from quadrl.evaluation.report import format_table
 from quadrl.evaluation.rollout import evaluate
 from quadrl.results.io import write_json
 from quadrl.rundir import (
-    FAILED_NAME,
-    STATUS_NAME,
     RunDir,
     record_failure,
     remove_if_empty,
@@ -33,16 +31,6 @@ from quadrl.rundir import (
 from quadrl.training.run import override_keys
 
 log = logging.getLogger(__name__)
-
-EVAL_ARTEFACTS = (
-    "summary.json",
-    "metrics.csv",
-    "trajectories.npz",
-    "config.yaml",
-    STATUS_NAME,
-    FAILED_NAME,
-)
-"""What an evaluation writes; any of them means the dir holds an evaluation."""
 
 
 def explicit_env_overrides(
@@ -76,7 +64,7 @@ def evaluate_into(cfg: DictConfig, out_dir: str | Path, overrides: list[str]) ->
     a command that fails before writing leaves no dir behind.
     """
     out_dir = Path(out_dir)
-    rd = RunDir(out_dir, EVAL_ARTEFACTS)
+    rd = RunDir(out_dir, RunDir.EVAL_ARTEFACTS)
     ours = False  # the dir was taken empty: a failure from here on is recorded in it
     try:
         app = to_eval_config(cfg)
@@ -90,13 +78,13 @@ def evaluate_into(cfg: DictConfig, out_dir: str | Path, overrides: list[str]) ->
                 "another hydra.run.dir"
             )
         ours = True
-        rd.attach_log("eval.log")
+        rd.attach_log(RunDir.EVAL_LOG)
         result = evaluate(
             controller, app.scenario, env_cfg, app.device, app.metrics.options(), DTYPES[app.dtype]
         )
         paths = api.write_outputs(result, out_dir, plot=app.plot)
         _record_overrides(paths["summary"], overrides, env_overrides)
-        (out_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
+        rd.config.write_text(OmegaConf.to_yaml(cfg))
         write_status(rd, "finished", overrides=list(overrides), **_status_fields(result))
     except BaseException as err:
         if ours and _written(out_dir):  # partial outputs: FAILED says why they are partial
@@ -135,7 +123,7 @@ def _status_fields(result: Any) -> dict[str, Any]:
 
 def _written(out_dir: Path) -> bool:
     try:
-        return any(p.name != ".lock" for p in out_dir.iterdir())
+        return any(p.name != RunDir.LOCK for p in out_dir.iterdir())
     except OSError:
         return False
 
@@ -146,6 +134,6 @@ def _discard_unused(out_dir: Path) -> None:
         names = {p.name for p in out_dir.iterdir()}
     except OSError:
         return
-    if names <= {".lock"}:
-        (out_dir / ".lock").unlink(missing_ok=True)
+    if names <= {RunDir.LOCK}:
+        (out_dir / RunDir.LOCK).unlink(missing_ok=True)
         remove_if_empty(out_dir)

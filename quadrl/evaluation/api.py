@@ -23,6 +23,7 @@ from quadrl.evaluation.scenarios import get_scenario
 from quadrl.policies import load_policy
 from quadrl.results.io import write_json
 from quadrl.results.scoring import EvalResult, MetricOptions
+from quadrl.rundir import RunDir
 
 if TYPE_CHECKING:
     from quadrl.policies import LoadedPolicy
@@ -110,7 +111,7 @@ def write_outputs(result: EvalResult, out_dir: str | Path, plot: bool = True) ->
 
         out = Path(out_dir)
         paths["attitude_response"] = plotting.plot_attitude_responses(
-            [paths["trajectories"]], out / "attitude_response.png"
+            [paths["trajectories"]], out / RunDir.RESPONSE_PLOT
         )
         if len(set(result.trajectories.arm_length.tolist())) > 1:
             paths["error_vs_arm_length"] = plotting.plot_error_vs_arm_length(
@@ -151,7 +152,7 @@ def end_of_training(
     Returns:
         A table of per-axis steady-state MAE, settling time and IAE, policy next to PD-III.
     """
-    run_dir = Path(run_dir)
+    rd = RunDir(run_dir)
     controllers: list[EvalController] = [
         PolicyController(loaded),
         PDBaseline(get_preset(BASELINE_PRESET), BASELINE_PRESET),
@@ -163,12 +164,12 @@ def end_of_training(
         scenario = get_scenario(name)
         for ctrl in controllers:
             res = evaluate(ctrl, scenario, loaded.config.env, device, MetricOptions())
-            paths = res.save(run_dir / "eval" / name / ctrl.label)
+            paths = res.save(rd.eval_dir(name, ctrl.label))
             npz.append(paths["trajectories"])
             scenarios.setdefault(name, {})[ctrl.label] = res.summary()
             results.append(res)
     write_json(
-        run_dir / "eval.json",
+        rd.eval_summary,
         {
             "policy": loaded.name,
             "frames": loaded.frames,
@@ -179,6 +180,6 @@ def end_of_training(
     if plot:
         from quadrl.plotting import plot_attitude_responses  # optional: matplotlib on demand
 
-        plot_attitude_responses(npz, run_dir / "attitude_response.png")
+        plot_attitude_responses(npz, rd.response_plot)
     logger.info("end-of-training evaluation written to %s", run_dir)
     return format_table(results)

@@ -30,6 +30,7 @@ from quadrl.config import (
 )
 from quadrl.evaluation.scenarios import SCENARIOS, ScenarioConfig, ScenarioError, expand
 from quadrl.results.scoring import MetricOptions
+from quadrl.rundir import RunDir
 from quadrl.schema import doc
 
 CONTROLLERS = ("policy", "pd", "pid")
@@ -182,7 +183,7 @@ def eval_label(controller: str, sas: str, checkpoint: str | None = None) -> str:
     from pathlib import Path
 
     p = Path(str(checkpoint)).expanduser()
-    cfg_path = (p if p.is_dir() else p.parent) / "config.yaml"
+    cfg_path = RunDir(p if p.is_dir() else p.parent).config
     try:
         run_cfg = OmegaConf.load(cfg_path)
         name = variant_name(

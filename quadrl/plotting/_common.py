@@ -9,7 +9,7 @@ from typing import Any
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from quadrl.results.io import read_summary
+from quadrl.results.io import SUMMARY_FILE, read_summary
 
 AXIS_LABELS = ("roll $\\phi$", "pitch $\\theta$", "yaw $\\psi$")
 PALETTE = (
@@ -54,7 +54,7 @@ def load_summaries(paths: Sequence[str | Path]) -> list[dict[str, Any]]:
     out = []
     for p in paths:
         p = Path(p)
-        out.append(read_summary(p / "summary.json" if p.is_dir() else p))
+        out.append(read_summary(p / SUMMARY_FILE if p.is_dir() else p))
     return out
 
 

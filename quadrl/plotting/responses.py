@@ -14,7 +14,7 @@ from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
 from quadrl.plotting._common import AXIS_LABELS, colour_map, new_figure, save
-from quadrl.results.io import Trajectories
+from quadrl.results.io import TRAJECTORIES_FILE, Trajectories
 
 ZOOM_FRACTION = 0.3
 """An inset zooms on the transient when it is over before this share of the run."""
@@ -23,7 +23,7 @@ RUN_CMAP = "viridis"
 
 def _load(path: str | Path) -> Trajectories:
     p = Path(path)
-    return Trajectories.load(p / "trajectories.npz" if p.is_dir() else p)
+    return Trajectories.load(p / TRAJECTORIES_FILE if p.is_dir() else p)
 
 
 @dataclass

@@ -15,6 +15,7 @@ from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
 from quadrl.plotting._common import colour_map, new_figure, save
+from quadrl.rundir import RunDir
 
 logger = logging.getLogger(__name__)
 
@@ -29,12 +30,12 @@ METRIC_LABELS = {
 def scalar_path(run_dir: str | Path, name: str) -> Path:
     """``<run_dir>/logs/train/scalars/<name>.csv``, else the first ``logs/*/scalars`` match."""
     run_dir = Path(run_dir)
-    path = run_dir / "logs" / "train" / "scalars" / f"{name}.csv"
+    path = RunDir(run_dir).scalar_csv(name)
     if path.is_file():
         return path
-    found = sorted(run_dir.glob(f"logs/*/scalars/{name}.csv"))
+    found = sorted(run_dir.glob(f"{RunDir.LOGS}/*/scalars/{name}.csv"))
     if not found:
-        raise FileNotFoundError(f"no scalar {name!r} under {run_dir}/logs/*/scalars/")
+        raise FileNotFoundError(f"no scalar {name!r} under {run_dir}/{RunDir.LOGS}/*/scalars/")
     return found[0]
 
 
@@ -150,8 +151,8 @@ def group_runs_by_variant(paths: Sequence[str | Path]) -> dict[str, list[Path]]:
     for p in map(Path, paths):
         runs = (
             [p]
-            if (p / "config.yaml").is_file()
-            else sorted(q.parent for q in p.glob("*/config.yaml"))
+            if RunDir(p).config.is_file()
+            else sorted(q.parent for q in p.glob(f"*/{RunDir.CONFIG}"))
         )
         if not runs:
             raise FileNotFoundError(f"{p} is neither a training run dir nor a sweep dir")

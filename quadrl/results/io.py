@@ -46,6 +46,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 FORMAT = "quadrl.eval/1"
+
+SUMMARY_FILE = "summary.json"
+METRICS_FILE = "metrics.csv"
+TRAJECTORIES_FILE = "trajectories.npz"
+RESULT_FILES = (SUMMARY_FILE, METRICS_FILE, TRAJECTORIES_FILE)
+"""An eval result dir's files: one controller in one scenario (formats above)."""
 AXES = ("roll", "pitch", "yaw")
 
 PER_AXIS_METRICS = (

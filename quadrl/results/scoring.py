@@ -15,8 +15,11 @@ from numpy.typing import NDArray
 from quadrl.results import metrics as m
 from quadrl.results.io import (
     FORMAT,
+    METRICS_FILE,
     PER_AXIS_METRICS,
     PER_RUN_METRICS,
+    SUMMARY_FILE,
+    TRAJECTORIES_FILE,
     Trajectories,
     write_json,
     write_metrics_csv,
@@ -167,7 +170,7 @@ class EvalResult:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         return {
-            "summary": write_json(out / "summary.json", self.summary()),
-            "csv": write_metrics_csv(out / "metrics.csv", self.records()),
-            "trajectories": self.trajectories.save(out / "trajectories.npz"),
+            "summary": write_json(out / SUMMARY_FILE, self.summary()),
+            "csv": write_metrics_csv(out / METRICS_FILE, self.records()),
+            "trajectories": self.trajectories.save(out / TRAJECTORIES_FILE),
         }

@@ -12,8 +12,7 @@ from torchrl.record.loggers import CSVLogger, Logger, WandbLogger
 
 from quadrl.config import LoggerConfig
 from quadrl.errors import DataError
-
-CSV_EXP_NAME = "train"
+from quadrl.rundir import RunDir
 
 
 def route_torchrl_logging() -> None:
@@ -27,11 +26,6 @@ def route_torchrl_logging() -> None:
     lg.propagate = True
     if "RL_LOGGING_LEVEL" not in os.environ:
         lg.setLevel(logging.WARNING)
-
-
-def csv_dir(run_dir: str | Path) -> Path:
-    """Where a run's CSV scalars live: ``<run_dir>/logs/train/scalars/<name>.csv``."""
-    return Path(run_dir) / "logs" / CSV_EXP_NAME / "scalars"
 
 
 def read_csv_rows(path: Path) -> list[tuple[float, float]]:
@@ -63,7 +57,7 @@ def read_csv_rows(path: Path) -> list[tuple[float, float]]:
 def truncate_csv(run_dir: str | Path, max_step: int) -> None:
     """Drop CSV rows logged after ``max_step`` (a killed run may have logged past its last
     checkpoint; the resumed run logs those steps again)."""
-    folder = csv_dir(run_dir)
+    folder = RunDir(run_dir).scalars
     if not folder.is_dir():
         return
     for f in folder.glob("*.csv"):
@@ -86,7 +80,8 @@ class RunLogger:
         config: dict[str, Any],
         wandb_id: str | None = None,
     ) -> None:
-        self.loggers: list[Logger] = [CSVLogger(CSV_EXP_NAME, log_dir=str(Path(run_dir) / "logs"))]
+        layout = RunDir(run_dir)  # CSV scalars land in layout.scalars
+        self.loggers: list[Logger] = [CSVLogger(RunDir.CSV_EXPERIMENT, log_dir=str(layout.logs))]
         self.wandb_id: str | None = None
         if cfg.backend == "wandb":
             mode = cfg.mode

@@ -25,12 +25,12 @@ from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacem
 from tqdm.auto import tqdm
 
 from quadrl import keys
-from quadrl.checkpoint import CHECKPOINT_NAME
 from quadrl.config import AlgoConfig, ConfigError, TrainConfig
 from quadrl.errors import CheckpointError
 from quadrl.models import collection_policy
 from quadrl.objectives import LOSS_KEYS, BatchReuseBuffer, ReuseSampler
 from quadrl.objectives.loss import IS_TRACE
+from quadrl.rundir import RunDir
 from quadrl.training.convergence import ConvergenceEvaluator
 from quadrl.training.episodes import EpisodeWindow
 from quadrl.training.factory import Learner, build_learner, make_reuse_buffer
@@ -160,7 +160,7 @@ def train(
         {**config, "variant": cfg.variant},
         saved.wandb_id if saved is not None else None,
     )
-    ckpt_path = run_dir / CHECKPOINT_NAME
+    ckpt_path = RunDir(run_dir).checkpoint
     history: list[dict[str, float]] = []
     start_time, start_frames = time.perf_counter(), frames
     bar = tqdm(

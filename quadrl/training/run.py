@@ -21,14 +21,12 @@ from typing import Any
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import DictConfig, OmegaConf
 
-from quadrl.checkpoint import CHECKPOINT_NAME, load_checkpoint, resolve_checkpoint
+from quadrl.checkpoint import load_checkpoint, resolve_checkpoint
 from quadrl.cli import one_line
 from quadrl.config import TrainConfig, flat_value, over_schema, to_train_config
 from quadrl.errors import ConfigError, RunDirError
 from quadrl.policies import load_policy
 from quadrl.rundir import (
-    FAILED_NAME,
-    STATUS_NAME,
     RunDir,
     record_failure,
     remove_if_empty,
@@ -51,23 +49,6 @@ RESUME_OVERRIDABLE = (
     "eval.plot",
     "checkpoint.every_iters",
 )
-
-RUN_ARTEFACTS = (
-    "config.yaml",
-    CHECKPOINT_NAME,
-    "logs",
-    "status.json",
-    "train_summary.json",
-    "FAILED",
-    "eval.json",
-    "eval",
-    "wandb",
-)
-"""What a training run writes; any of them in a dir means the dir holds a run."""
-
-VERSIONS_DIR = "versions"
-FINISHED_OUTPUTS = ("train_summary.json", "eval.json", "eval", "attitude_response.png")
-"""Outputs of a finished run that an extension of its budget would replace."""
 
 
 @dataclass
@@ -153,10 +134,10 @@ def plan(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = Non
     if typed.resume is None:
         return Plan(typed, _container(cfg), run_dir, "fresh")
     if auto:
-        if not (run_dir / CHECKPOINT_NAME).is_file():
+        if not RunDir(run_dir).checkpoint.is_file():
             fresh = dataclasses.replace(typed, resume=None)  # nothing to load yet
             return Plan(fresh, _container(cfg), run_dir, "fresh", auto=True)
-        ckpt = run_dir / CHECKPOINT_NAME
+        ckpt = RunDir(run_dir).checkpoint
     else:
         ckpt = resolve_checkpoint(typed.resume)
     payload = load_checkpoint(ckpt)
@@ -215,21 +196,22 @@ def prepare(
 def _archive_finished(run_dir: Path, iteration: int) -> Path:
     """Move a finished run's final outputs to ``versions/iter<N>/`` (with a copy of its
     checkpoint) before an extension of its budget replaces them."""
-    dest = run_dir / VERSIONS_DIR / f"iter{iteration}"
+    layout = RunDir(run_dir)
+    dest = layout.version(iteration)
     if dest.exists():
         raise RunDirError(f"{dest} exists already: the finished outputs were versioned before")
     dest.mkdir(parents=True)
-    for name in FINISHED_OUTPUTS:
+    for name in RunDir.FINISHED_OUTPUTS:
         if (run_dir / name).exists():
             os.replace(run_dir / name, dest / name)
-    shutil.copy2(run_dir / CHECKPOINT_NAME, dest / CHECKPOINT_NAME)
+    shutil.copy2(layout.checkpoint, RunDir(dest).checkpoint)
     return dest
 
 
 def _start_fresh_in_partial(rd: RunDir, container: dict[str, Any]) -> None:
     """``resume=auto`` with no checkpoint in a dir that holds a run killed before its first
     checkpoint: restart it from scratch if it is the same run, refuse otherwise."""
-    stored_path = rd.path / "config.yaml"
+    stored_path = rd.config
     existing = rd.existing()
     same = False
     if stored_path.is_file():
@@ -245,16 +227,16 @@ def _start_fresh_in_partial(rd: RunDir, container: dict[str, Any]) -> None:
                     if isinstance(d.get(head), dict):
                         d[head] = {k: v for k, v in d[head].items() if k != leaf}
         same = strip == mine
-    if not same or (rd.path / "train_summary.json").exists():
+    if not same or rd.train_summary.exists():
         raise RunDirError(
             f"run dir {rd.path} holds a different run ({', '.join(existing)}) and no checkpoint: "
             "resume=auto will not overwrite it; choose another hydra.run.dir"
         )
     log.info("resume=auto: %s has no checkpoint yet, starting the run again", rd.path)
-    for name in ("logs", "wandb"):
+    for name in (RunDir.LOGS, RunDir.WANDB):
         shutil.rmtree(rd.path / name, ignore_errors=True)
-    for name in (FAILED_NAME, STATUS_NAME, "config.yaml"):
-        (rd.path / name).unlink(missing_ok=True)
+    for path in (rd.failed, rd.status, rd.config):
+        path.unlink(missing_ok=True)
 
 
 EndOfTraining = Callable[..., str]
@@ -299,7 +281,7 @@ def run(
     if p.mode == "skip":
         log.info("resume=auto: %s already finished its budget; nothing to do", p.run_dir)
         return {"status": "skipped", "variant": p.typed.variant, "run_dir": str(p.run_dir)}
-    with RunDir(p.run_dir, RUN_ARTEFACTS) as rd:
+    with RunDir(p.run_dir, RunDir.TRAIN_ARTEFACTS) as rd:
         existing = rd.existing()
         if p.mode == "fresh" and existing:
             if p.auto:
@@ -321,18 +303,18 @@ def _train_in(
     rd: RunDir, p: Plan, overrides: list[str] | None, evaluate: EndOfTraining | None
 ) -> dict[str, Any]:
     typed, run_dir = p.typed, rd.path
-    rd.attach_log("train.log")
+    rd.attach_log(RunDir.TRAIN_LOG)
     fields = {"variant": typed.variant, "seed": typed.seed, "overrides": list(overrides or [])}
     try:
         if p.finished:
             dest = _archive_finished(run_dir, p.iteration)
             log.info("the finished run's outputs were moved to %s", dest)
-        (run_dir / FAILED_NAME).unlink(missing_ok=True)
-        tmp = run_dir / "config.yaml.tmp"
+        rd.failed.unlink(missing_ok=True)
+        tmp = rd.config.with_name(rd.CONFIG + ".tmp")
         tmp.write_text(OmegaConf.to_yaml(OmegaConf.create(p.container)))
-        os.replace(tmp, run_dir / "config.yaml")
+        os.replace(tmp, rd.config)
         if p.mode == "fresh":
-            (run_dir / "overrides.yaml").write_text(OmegaConf.to_yaml(list(overrides or [])))
+            rd.overrides.write_text(OmegaConf.to_yaml(list(overrides or [])))
         write_status(rd, "running", **fields)
         log.info("training %s (seed %d) into %s", typed.variant, typed.seed, run_dir)
         result: TrainResult = train(typed, run_dir, p.container)
@@ -353,7 +335,7 @@ def _train_in(
             summary["evaluation"] = evaluate(
                 load_policy(result.checkpoint), run_dir, plot=typed.eval.plot
             )
-        rd.write_json("train_summary.json", summary)
+        rd.write_json(RunDir.TRAIN_SUMMARY, summary)
         final = {k: v for k, v in summary.items() if k not in ("evaluation", "status")}
         write_status(rd, "finished", **{**fields, **final})
         return summary

@@ -12,9 +12,9 @@ from typing import Any
 
 from omegaconf import DictConfig
 
-from quadrl.rundir import remove_if_empty
+from quadrl.rundir import RunDir, remove_if_empty
 from quadrl.sweeps import run_isolated
-from quadrl.training.run import RUN_ARTEFACTS, EndOfTraining, run
+from quadrl.training.run import EndOfTraining, run
 
 
 def run_job(
@@ -37,7 +37,10 @@ def run_job(
     """
     if isolate:
         return run_isolated(
-            lambda: run(cfg, run_dir, overrides, evaluate), run_dir, overrides, RUN_ARTEFACTS
+            lambda: run(cfg, run_dir, overrides, evaluate),
+            run_dir,
+            overrides,
+            RunDir.TRAIN_ARTEFACTS,
         )
     try:
         return run(cfg, run_dir, overrides, evaluate)

@@ -16,9 +16,10 @@ import pytest
 from hydra import compose, initialize_config_dir
 
 import quadrl.evaluation.api as api
-from quadrl.apps.evaluate import EVAL_ARTEFACTS, evaluate_into
+from quadrl.apps.evaluate import evaluate_into
 from quadrl.errors import RunDirError
 from quadrl.evaluation.config import register_eval_configs
+from quadrl.rundir import RunDir
 from quadrl.sweeps import run_isolated, write_summary
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -74,7 +75,9 @@ def test_an_eval_job_failing_after_it_took_its_dir_records_why(tmp_path, monkeyp
     monkeypatch.setattr(api, "write_outputs", disk_full)
     job = tmp_path / "sweep" / "0_job"
     assert (
-        run_isolated(lambda: evaluate_into(cfg, job, overrides), job, overrides, EVAL_ARTEFACTS)
+        run_isolated(
+            lambda: evaluate_into(cfg, job, overrides), job, overrides, RunDir.EVAL_ARTEFACTS
+        )
         is None
     )
     assert (job / "FAILED").read_text().strip().startswith("No space left on device")
@@ -83,7 +86,7 @@ def test_an_eval_job_failing_after_it_took_its_dir_records_why(tmp_path, monkeyp
     monkeypatch.undo()
     ok = tmp_path / "sweep" / "1_job"
     assert "tracking" in run_isolated(
-        lambda: evaluate_into(cfg, ok, overrides), ok, overrides, EVAL_ARTEFACTS
+        lambda: evaluate_into(cfg, ok, overrides), ok, overrides, RunDir.EVAL_ARTEFACTS
     )
     rows, bad = write_summary(tmp_path / "sweep", ["scenario", "runs"])
     assert [r["status"] for r in rows] == ["failed", "finished"] and bad == 1

@@ -16,7 +16,7 @@ from quadrl.errors import CheckpointError, ConfigError, DataError, RunDirError
 from quadrl.policies import load_policy
 from quadrl.rundir import RunDir
 from quadrl.training.logger import truncate_csv
-from quadrl.training.run import RUN_ARTEFACTS, prepare, run
+from quadrl.training.run import prepare, run
 
 CSV = "logs/train/scalars/loss_critic.csv"
 
@@ -32,13 +32,13 @@ def _values(run_dir, name):
 
 
 def test_a_second_holder_of_a_run_dir_is_refused(tmp_path):
-    first = RunDir(tmp_path / "run", RUN_ARTEFACTS).acquire()
+    first = RunDir(tmp_path / "run", RunDir.TRAIN_ARTEFACTS).acquire()
     try:
         with pytest.raises(RunDirError, match="in use by another run"):
-            RunDir(tmp_path / "run", RUN_ARTEFACTS).acquire()
+            RunDir(tmp_path / "run", RunDir.TRAIN_ARTEFACTS).acquire()
     finally:
         first.release()
-    RunDir(tmp_path / "run", RUN_ARTEFACTS).acquire().release()  # free again once released
+    RunDir(tmp_path / "run", RunDir.TRAIN_ARTEFACTS).acquire().release()  # free again once released
 
 
 def test_fresh_run_into_a_finished_run_dir_is_refused_and_touches_nothing(

@@ -25,7 +25,14 @@ from quadrl.apps.reproduce.spec import BASELINES, StudySpec
 from quadrl.apps.reproduce.sweep import RunRecord
 from quadrl.plotting.training import read_scalars
 from quadrl.results import metrics
-from quadrl.results.io import Trajectories, read_summary, run_metric
+from quadrl.results.io import (
+    SUMMARY_FILE,
+    TRAJECTORIES_FILE,
+    Trajectories,
+    read_summary,
+    run_metric,
+)
+from quadrl.rundir import RunDir
 
 Curve = tuple[NDArray[np.float64], NDArray[np.float64]]
 
@@ -118,7 +125,7 @@ the per-dimension clip fraction, for PPO TorchRL's out-of-band fraction)."""
 
 
 def load_run(record: RunRecord) -> RunData:
-    summary = json.loads((record.path / "train_summary.json").read_text())
+    summary = json.loads(RunDir(record.path).train_summary.read_text())
 
     def curve(name: str) -> Curve:
         try:
@@ -166,10 +173,10 @@ def penalised_scores(summary: dict, traj: Trajectories | None) -> Scores:
 
 
 def load_scores(result_dir: Path) -> Scores | None:
-    summary_path = result_dir / "summary.json"
+    summary_path = result_dir / SUMMARY_FILE
     if not summary_path.is_file():
         return None
-    npz = result_dir / "trajectories.npz"
+    npz = result_dir / TRAJECTORIES_FILE
     traj = Trajectories.load(npz) if npz.is_file() else None
     return penalised_scores(read_summary(summary_path), traj)
 

@@ -26,8 +26,10 @@ from quadrl.evaluation.rollout import evaluate
 from quadrl.evaluation.scenarios import ScenarioConfig
 from quadrl.policies import load_policy
 from quadrl.results.io import (
+    METRICS_FILE,
     PER_AXIS_METRICS,
     PER_RUN_METRICS,
+    SUMMARY_FILE,
     read_summary,
     write_json,
     write_metrics_csv,
@@ -100,8 +102,8 @@ def run_task(
             out = task.out_dir / name
             result = evaluate(controller, sc, env)
             if name in NO_TRAJECTORIES:
-                write_json(out / "summary.json", result.summary())
-                write_metrics_csv(out / "metrics.csv", result.records())
+                write_json(out / SUMMARY_FILE, result.summary())
+                write_metrics_csv(out / METRICS_FILE, result.records())
             else:
                 result.save(out)
         error = None
@@ -166,7 +168,7 @@ def combine_seeds(spec: StudySpec, runs: list[RunRecord]) -> None:
         for name in spec.scenarios:
             parts = []
             for seed in sorted(seeds):
-                path = policy_dir(spec.eval_dir, label, seed) / name / "summary.json"
+                path = policy_dir(spec.eval_dir, label, seed) / name / SUMMARY_FILE
                 if path.is_file():
                     parts.append((seed, read_summary(path)))
             if not parts:
@@ -183,4 +185,4 @@ def combine_seeds(spec: StudySpec, runs: list[RunRecord]) -> None:
                 [float(rec["left_envelope"]) for rec in records], spec.level
             )
             combined["aggregate"] = agg
-            write_json(seeds_dir(spec.eval_dir, label) / name / "summary.json", combined)
+            write_json(seeds_dir(spec.eval_dir, label) / name / SUMMARY_FILE, combined)

@@ -12,6 +12,7 @@ from quadrl import plotting
 from quadrl.apps.reproduce.data import StudyData
 from quadrl.apps.reproduce.evaluate import baseline_dir, policy_dir, seeds_dir
 from quadrl.apps.reproduce.spec import BASELINES, DISPLAY, VARIANTS
+from quadrl.results.io import SUMMARY_FILE
 
 log = logging.getLogger(__name__)
 
@@ -40,12 +41,12 @@ def _result_dirs(data: StudyData, label: str, scenario: str, seeds: str = "all")
     ev = data.spec.eval_dir
     if label in BASELINES:
         d = baseline_dir(ev, label) / scenario
-        return [d] if (d / "summary.json").is_file() else []
+        return [d] if (d / SUMMARY_FILE).is_file() else []
     if seeds == "combined":
         d = seeds_dir(ev, label) / scenario
-        return [d] if (d / "summary.json").is_file() else []
+        return [d] if (d / SUMMARY_FILE).is_file() else []
     dirs = [policy_dir(ev, label, r.seed) / scenario for r in data.runs.get(label, [])]
-    dirs = [d for d in dirs if (d / "summary.json").is_file()]
+    dirs = [d for d in dirs if (d / SUMMARY_FILE).is_file()]
     return dirs[:1] if seeds == "first" else dirs
 
 

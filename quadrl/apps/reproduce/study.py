@@ -31,6 +31,7 @@ from quadrl.apps.reproduce.sweep import (
 )
 from quadrl.results.io import write_json
 from quadrl.results.machine import machine_info
+from quadrl.rundir import RunDir
 
 log = logging.getLogger("quadrl.apps.reproduce")
 
@@ -45,8 +46,8 @@ def _spec_from_runs(spec: StudySpec, records: list[Any]) -> StudySpec:
     from omegaconf import OmegaConf
 
     ok = [r for r in records if r.ok]
-    frames = max(int(json.loads((r.path / "train_summary.json").read_text())["frames"]) for r in ok)
-    fpb = int(OmegaConf.load(ok[0].path / "config.yaml").collector.frames_per_batch)
+    frames = max(int(json.loads(RunDir(r.path).train_summary.read_text())["frames"]) for r in ok)
+    fpb = int(OmegaConf.load(RunDir(ok[0].path).config).collector.frames_per_batch)
     seeds = max(r.seed for r in ok) + 1
     return replace(spec, seeds=seeds, frames=frames, frames_per_batch=fpb)
 

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from quadrl.apps.reproduce.spec import VARIANTS, StudySpec
 from quadrl.config import load_train_config
+from quadrl.rundir import RunDir
 
 log = logging.getLogger(__name__)
 
@@ -131,7 +132,7 @@ class SweepOutcome:
 def finished(spec: StudySpec, job: TrainJob) -> bool:
     """The job's run already finished (a ``train_summary.json`` in its run dir)."""
     runs = spec.for_regime(job.regime).runs_dir / job.variant
-    return any(runs.glob(f"*_seed{job.seed}/train_summary.json"))
+    return any(runs.glob(f"*_seed{job.seed}/{RunDir.TRAIN_SUMMARY}"))
 
 
 def run_sweeps(
@@ -216,10 +217,10 @@ def discover_runs(runs_dir: Path) -> list[RunRecord]:
         run = cfg_path.parent
         cfg = load_train_config(cfg_path)
         reason = ""
-        if (run / "FAILED").is_file():
-            lines = (run / "FAILED").read_text().strip().splitlines()
+        if RunDir(run).failed.is_file():
+            lines = RunDir(run).failed.read_text().strip().splitlines()
             reason = "FAILED: " + (lines[-1] if lines else "no traceback")
-        elif not (run / "train_summary.json").is_file() or not (run / "checkpoint.pt").is_file():
+        elif not RunDir(run).train_summary.is_file() or not RunDir(run).checkpoint.is_file():
             reason = "incomplete: no train_summary.json / checkpoint.pt"
         out.append(RunRecord(cfg.variant, int(cfg.seed), run, not reason, reason))
     return out

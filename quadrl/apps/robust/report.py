@@ -20,7 +20,7 @@ from quadrl.apps.reproduce.data import load_scores
 from quadrl.apps.robust.spec import BASELINES, LAGS, PAPER_ARMS, RobustSpec
 from quadrl.apps.robust.spec import scenarios as scenario_specs
 from quadrl.apps.robust.study import Run
-from quadrl.results.io import read_summary, run_metric
+from quadrl.results.io import SUMMARY_FILE, read_summary, run_metric
 from quadrl.results.machine import machine_info
 from quadrl.results.stats import t_interval
 
@@ -37,7 +37,7 @@ def _numbers(result_dir: Path, scenario: str) -> dict[str, float]:
     scores = load_scores(result_dir / scenario)
     if scores is None:
         return {}
-    summary = read_summary(result_dir / scenario / "summary.json")
+    summary = read_summary(result_dir / scenario / SUMMARY_FILE)
     ok = run_metric(summary, "settled").astype(bool)
     out = {
         "settled": float(ok.mean()),
@@ -208,7 +208,7 @@ def figures(spec: RobustSpec) -> list[Path]:
     first = {lab: _per_seed(spec, lab)[0][1] for lab in labels if _per_seed(spec, lab)}
     out = []
     for name, y in (("map_tau", "param_motor_tau_rise"), ("map_delay", "param_command_delay")):
-        have = {lab: p / name for lab, p in first.items() if (p / name / "summary.json").is_file()}
+        have = {lab: p / name for lab, p in first.items() if (p / name / SUMMARY_FILE).is_file()}
         if have:
             png = fig_dir / f"{name}.png"
             out.append(plot_param_map(list(have.values()), png, y=y, titles=list(have)))

@@ -18,6 +18,7 @@ from quadrl.controllers.laws import get_preset
 from quadrl.evaluation.controllers import PDBaseline, PIDBaseline, PolicyController
 from quadrl.evaluation.rollout import evaluate
 from quadrl.policies import load_policy
+from quadrl.rundir import RunDir
 
 log = logging.getLogger(__name__)
 ROOT = Path(__file__).resolve().parents[3]
@@ -75,7 +76,7 @@ def train_phase(spec: RobustSpec) -> list[Run]:
                 "returncode": res.returncode,
                 "command": cmd[1:],
             }
-            ok = res.returncode == 0 and (run_dir / "checkpoint.pt").is_file()
+            ok = res.returncode == 0 and RunDir(run_dir).checkpoint.is_file()
             if ok:
                 done.write_text(json.dumps(info, indent=2))
             else:
@@ -111,7 +112,7 @@ def eval_phase(spec: RobustSpec, runs: list[Run]) -> list[dict[str, Any]]:
 
     torch.set_num_threads(1)
     tasks: list[tuple[str, str, Path | None]] = [
-        (r.variant, f"seed{r.seed}", r.path / "checkpoint.pt") for r in runs if r.ok
+        (r.variant, f"seed{r.seed}", RunDir(r.path).checkpoint) for r in runs if r.ok
     ]
     tasks += [(b, "base", None) for b in BASELINES]
     scs = scenarios(spec)
