@@ -405,7 +405,7 @@ class EnvConfig:
         False,
         help="first episode of each env starts at a random step count, so that episode ends "
         "are spread over time (later episodes stay spread)",
-        source="issue 7 (convergence resolution)",
+        source="docs/deviations.md row 37 (convergence measure)",
     )
     compile: bool = doc(
         False,
@@ -980,16 +980,19 @@ class EvalConfig:
         help="every k iterations (0 = never) fly the policy's mean from convergence_starts "
         "fixed start attitudes for one episode; logs eval_return, eval_error_deg",
         valid="int >= 0",
-        source="issue 7",
+        source="docs/deviations.md row 37",
     )
     convergence_starts: int = doc(
-        64, help="start attitudes of that evaluation", valid="int >= 1", source="issue 7"
+        64,
+        help="start attitudes of that evaluation",
+        valid="int >= 1",
+        source="docs/deviations.md row 37",
     )
     convergence_seed: int = doc(
         12345,
         help="seed of the start attitudes (the same set in every run)",
         valid="int",
-        source="issue 7",
+        source="docs/deviations.md row 37",
     )
 
     def __post_init__(self) -> None:
@@ -1015,7 +1018,7 @@ class RegimeConfig:
         "default",
         help="label of the conf/regime option (default, paper, disc, robust); the values it sets "
         "are ordinary keys",
-        source="issue 7",
+        source="docs/deviations.md rows 32-35",
     )
 
 

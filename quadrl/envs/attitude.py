@@ -421,7 +421,7 @@ class QuadrotorAttitudeEnv(EnvBase):
             raise RuntimeError("this env already applies a fused SAS law")
         self.action_spec = transform.transform_action_spec(self.action_spec.clone())
         self._sas_gains = transform.gains
-        self._sas_lift = transform._total_lift
+        self._sas_lift = transform.given_total_lift
 
     @property
     def fused_sas(self) -> PDGains | None:
@@ -435,6 +435,20 @@ class QuadrotorAttitudeEnv(EnvBase):
         if self._sas_gains is None:
             return None
         return self.total_lift if self._sas_lift is None else self._sas_lift
+
+    @property
+    def per_env_params(self) -> dict[str, torch.Tensor]:
+        """Every per-env value, airframe (``QuadrotorParams.physical_fields``) and non-ideal
+        models (``NonidealParams.fields``) alike: ``(N,)`` float64 each, the live tensors
+        (redrawn at resets by the randomisation; read, do not write: use
+        :meth:`load_state_dict`)."""
+        return self._param_tensors
+
+    @property
+    def plain(self) -> bool:
+        """True when the step is the paper's model: no non-ideal model, observed action,
+        privileged input or action-rate penalty, so every model hook is skipped."""
+        return self._plain
 
     # ------------------------------------------------------------------ state
     def state_dict(self, *args: Any, **kwargs: Any) -> dict[str, Any]:  # type: ignore[override]

@@ -109,6 +109,12 @@ class AttitudeVectorEnv(VectorEnv):
         self._td: TensorDictBase | None = None
         self._ended = np.zeros(num_envs, dtype=np.bool_)  # ended on the last step
 
+    @property
+    def tensordict(self) -> TensorDictBase | None:
+        """The torch env's tensordict after the last :meth:`reset` / :meth:`step` (None
+        before the first reset): what was applied (``"applied_action"``) and observed."""
+        return self._td
+
     # ------------------------------------------------------------------ Gymnasium API
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None

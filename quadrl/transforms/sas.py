@@ -46,6 +46,11 @@ class StabilityAugmentationTransform(Transform):
         self._total_lift = total_lift
 
     @property
+    def given_total_lift(self) -> float | None:
+        """The ``total_lift`` (N) passed to the constructor; None: the attached env's."""
+        return self._total_lift
+
+    @property
     def total_lift(self):
         if self._total_lift is not None:
             return self._total_lift

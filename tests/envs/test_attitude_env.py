@@ -194,7 +194,7 @@ def test_partial_reset_touches_only_the_done_envs():
     td = _run(env, env.reset(), 10)
     td_twin = _run(twin, twin.reset(), 10)
     before = td.clone()
-    params_before = {k: v.clone() for k, v in env._param_tensors.items()}
+    params_before = {k: v.clone() for k, v in env.per_env_params.items()}
     gain_before = env.coefficients.roll_gain.clone()
 
     mask = torch.zeros(n, 1, dtype=torch.bool)
@@ -208,8 +208,8 @@ def test_partial_reset_touches_only_the_done_envs():
     assert (td[keys.STEP_COUNT][kept] == 10).all()
     assert (td[keys.ATTITUDE][hit] != before[keys.ATTITUDE][hit]).all()
     for name in RANDOMIZE:
-        assert torch.equal(env._param_tensors[name][kept], params_before[name][kept]), name
-        assert (env._param_tensors[name][hit] != params_before[name][hit]).all(), name
+        assert torch.equal(env.per_env_params[name][kept], params_before[name][kept]), name
+        assert (env.per_env_params[name][hit] != params_before[name][hit]).all(), name
     low, high = RANDOMIZE["arm_length"]
     assert ((env.arm_length >= low) & (env.arm_length <= high)).all()
     assert torch.equal(env.coefficients.roll_gain[kept], gain_before[kept])

@@ -175,7 +175,7 @@ def test_randomised_draws_lie_in_their_ranges_and_partial_reset_redraws_only_res
     }
     env = QuadrotorAttitudeEnv(256, randomize=ranges, seed=3)
     env.reset()
-    before = {k: env._param_tensors[k].clone() for k in ranges}
+    before = {k: env.per_env_params[k].clone() for k in ranges}
     for name, (low, high, *_) in ranges.items():
         v = before[name]
         assert float(v.min()) >= low and float(v.max()) <= high, name
@@ -190,7 +190,7 @@ def test_randomised_draws_lie_in_their_ranges_and_partial_reset_redraws_only_res
     mask[::3] = True
     env.reset(TensorDict({"_reset": mask}, batch_size=[256]))
     for name in ranges:
-        after = env._param_tensors[name]
+        after = env.per_env_params[name]
         keep = ~mask.squeeze(-1)
         assert torch.equal(after[keep], before[name][keep]), name
         changed = (after[~keep] != before[name][~keep]).double().mean()
@@ -207,7 +207,7 @@ def test_asymmetric_critic_reads_the_parameters_and_the_actor_does_not():
     td = env.reset()
     arm = env.privileged_layout().index("arm_length")
     assert torch.allclose(
-        td.get(keys.PRIVILEGED)[:, arm], env._param_tensors["arm_length"].float() / 0.31 - 1
+        td.get(keys.PRIVILEGED)[:, arm], env.per_env_params["arm_length"].float() / 0.31 - 1
     )
     other = td.clone()
     other.set(keys.PRIVILEGED, td.get(keys.PRIVILEGED) + 1.0)
@@ -223,7 +223,7 @@ def test_models_off_is_the_paper_model_bit_for_bit():
     kwargs = {"initial_attitude_deg": (20.0, -10.0, 5.0), "seed": 2}
     a = QuadrotorAttitudeEnv(N, **kwargs)
     b = QuadrotorAttitudeEnv(N, nonideal=NonidealParams(), **kwargs)
-    assert a._plain and b._plain
+    assert a.plain and b.plain
     acts = [torch.rand(N, 4) for _ in range(5)]
     for x, y in zip(_steps(a, acts), _steps(b, acts), strict=True):
         assert set(x.keys()) == set(y.keys())

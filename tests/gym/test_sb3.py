@@ -49,7 +49,7 @@ def test_symmetric_actions_map_to_throttle():
     venv.reset()
     venv.step_async(np.array([[-1, -1, 1, 1], [0, 0, 0, 0]], np.float32))
     venv.step_wait()
-    raw = venv.env.unwrapped._td["applied_action"].numpy()
+    raw = venv.env.unwrapped.tensordict["applied_action"].numpy()
     np.testing.assert_allclose(raw, [[0, 0, 1, 1], [0.5] * 4])
 
 

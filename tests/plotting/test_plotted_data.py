@@ -92,13 +92,13 @@ def test_training_curves_draw_every_logged_point_of_a_short_run(tmp_path):
     std = np.full(10, np.std([0.0, 4.0], ddof=1))
     assert ys.min() == pytest.approx(((a + b) / 2 - std).min())
     assert ys.max() == pytest.approx(((a + b) / 2 + std).max())
-    assert "every logged point" in fig._suptitle.get_text()
+    assert "every logged point" in fig.get_suptitle()
     # smoothing is optional and said in the title
     fig = training.training_figure(runs, ("return_mean",), smooth=3)
     y = fig.axes[0].get_lines()[0].get_ydata()
     np.testing.assert_allclose(y, training.trailing_mean((a + b) / 2, 3))
     np.testing.assert_allclose(y[2], ((a + b) / 2)[:3].mean())
-    assert "trailing mean over 3 points" in fig._suptitle.get_text()
+    assert "trailing mean over 3 points" in fig.get_suptitle()
 
 
 # ------------------------------------------------------------------ responses

@@ -1,4 +1,4 @@
-"""The robustness study of issue 9 (``scripts/robust_study.py``): nominal- and
+"""The robustness study (``docs/robust.md``, ``scripts/robust_study.py``): nominal- and
 robust-trained policies against PD-III and the PID on the paper's arm-length protocol,
 under rotor lag and sensor noise, on held-out airframes and on robustness maps.
 
