@@ -19,6 +19,7 @@ from typing import Any
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
+from quadrl import bounds
 from quadrl.dynamics.nonideal import NonidealParams, check_value
 from quadrl.dynamics.params import ANGLE_LIMIT_DEG, RATE_LIMIT_DEG, QuadrotorParams
 from quadrl.dynamics.randomization import parse_distribution
@@ -36,7 +37,6 @@ __all__ = [
 ]
 
 LOSSES = ("clip", "dwc")
-AGGREGATIONS = ("product", "mean")
 DEVICE_PATTERN = re.compile(r"cpu|mps|cuda(:\d+)?")
 DEVICE_EXPECTED = "cpu, cuda, cuda:N (N a GPU index) or mps"
 
@@ -44,6 +44,15 @@ DEVICE_EXPECTED = "cpu, cuda, cuda:N (N a GPU index) or mps"
 def _require(cond: bool, key: str, value: Any, expected: str) -> None:
     if not cond:
         raise ConfigError(f"{key}={value!r} is invalid: expected {expected}")
+
+
+def _bound(check: Any, *args: Any) -> None:
+    """A :mod:`quadrl.bounds` check (the one definition, shared with the constructors),
+    reported as :class:`ConfigError` under the config key passed in ``args``."""
+    try:
+        check(*args)
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
 
 
 def _finite(x: Any) -> bool:
@@ -590,12 +599,7 @@ class SasConfig:
                 v,
                 "three finite gains (roll, pitch, yaw)",
             )
-        _require(
-            _finite(self.residual_limit) and self.residual_limit > 0,
-            "sas.residual_limit",
-            self.residual_limit,
-            "> 0",
-        )
+        _bound(bounds.residual_limit, self.residual_limit, "sas.residual_limit")
 
     @property
     def enabled(self) -> bool:
@@ -666,44 +670,21 @@ class DwcConfig:
     )
 
     def __post_init__(self) -> None:
-        _require(
-            self.aggregation in AGGREGATIONS,
-            "algo.dwc.aggregation",
-            self.aggregation,
-            f"one of {AGGREGATIONS}",
-        )
-        _require(
-            _finite(self.is_target) and self.is_target > 0,
-            "algo.dwc.is_target",
-            self.is_target,
-            "> 0",
-        )
-        _require(
-            _finite(self.is_factor) and self.is_factor > 1,
-            "algo.dwc.is_factor",
-            self.is_factor,
-            "> 1",
-        )
-        _require(
-            0 < self.alpha_is_min <= self.alpha_is_init <= self.alpha_is_max,
-            "algo.dwc.alpha_is_init",
+        _bound(bounds.aggregation, self.aggregation, "algo.dwc.aggregation")
+        _bound(bounds.is_target, self.is_target, "algo.dwc.is_target")
+        _bound(bounds.is_factor, self.is_factor, "algo.dwc.is_factor")
+        _bound(
+            bounds.alpha_is,
             self.alpha_is_init,
-            "alpha_is_min <= alpha_is_init <= alpha_is_max, all > 0",
+            self.alpha_is_min,
+            self.alpha_is_max,
+            "algo.dwc.alpha_is_init",
+            "algo.dwc.alpha_is_min/max",
         )
-        if self.clip_epsilon is not None:
-            _require(
-                _finite(self.clip_epsilon) and 0 < self.clip_epsilon < 1,
-                "algo.dwc.clip_epsilon",
-                self.clip_epsilon,
-                "null (algo.clip_epsilon) or 0 < x < 1",
-            )
-        _require(self.reuse_capacity >= 1, "algo.dwc.reuse_capacity", self.reuse_capacity, ">= 1")
-        _require(
-            _finite(self.reuse_max_deviation) and self.reuse_max_deviation > 0,
-            "algo.dwc.reuse_max_deviation",
-            self.reuse_max_deviation,
-            "> 0",
-        )
+        if self.clip_epsilon is not None:  # null: algo.clip_epsilon
+            _bound(bounds.clip_epsilon, self.clip_epsilon, "algo.dwc.clip_epsilon")
+        _bound(bounds.reuse_capacity, self.reuse_capacity, "algo.dwc.reuse_capacity")
+        _bound(bounds.ratio_deviation, self.reuse_max_deviation, "algo.dwc.reuse_max_deviation")
 
 
 @dataclass
@@ -757,18 +738,12 @@ class AlgoConfig:
 
     def __post_init__(self) -> None:
         _require(self.loss in LOSSES, "algo.loss", self.loss, f"one of {LOSSES}")
-        _require(
-            _finite(self.clip_epsilon) and 0 < self.clip_epsilon < 1,
-            "algo.clip_epsilon",
-            self.clip_epsilon,
-            "0 < clip_epsilon < 1",
-        )
+        _bound(bounds.clip_epsilon, self.clip_epsilon, "algo.clip_epsilon")
         for k in ("entropy_coeff", "critic_coeff"):
             v = getattr(self, k)
             _require(_finite(v) and v >= 0, f"algo.{k}", v, ">= 0")
         for k in ("gamma", "lmbda"):
-            v = getattr(self, k)
-            _require(_finite(v) and 0 <= v <= 1, f"algo.{k}", v, "in [0, 1]")
+            _bound(bounds.discount, getattr(self, k), f"algo.{k}")
         for k in ("num_epochs", "num_minibatches"):
             v = getattr(self, k)
             _require(_int(v) and v >= 1, f"algo.{k}", v, "an int >= 1")

@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parents[1] / "quadrl"
 
 # lowest first; a package may import only packages listed before it (or itself)
 LAYERS = [
-    {"keys", "errors", "schema", "distributions", "results"},
+    {"keys", "errors", "schema", "distributions", "results", "bounds"},
     {"dynamics", "cli"},
     {"controllers", "rundir", "config"},
     {"transforms", "sweeps", "checkpoint"},

@@ -17,7 +17,7 @@ import math
 import torch
 from torch import Tensor
 
-AGGREGATIONS = ("product", "mean")
+from quadrl.bounds import AGGREGATIONS
 
 
 def masked_mean(x: Tensor, mask: Tensor | None = None, event_dims: int = 0) -> Tensor:

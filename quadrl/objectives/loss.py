@@ -19,7 +19,7 @@ from torch import Tensor
 from torch.distributions import Distribution
 from torchrl.objectives import ClipPPOLoss
 
-from quadrl import keys
+from quadrl import bounds, keys
 from quadrl.distributions import joint_distribution, per_dimension_log_prob
 from quadrl.objectives import dwc
 from quadrl.objectives.lean import LeanGaussian, LeanPathMixin
@@ -361,21 +361,12 @@ def _validate(
     is_factor: float,
     alpha_is_bounds: tuple[float, float],
 ) -> None:
-    if isinstance(clip_epsilon, bool) or not isinstance(clip_epsilon, (int, float)):
+    # the bounds are quadrl.bounds' (one definition; the config schema checks the same)
+    if isinstance(clip_epsilon, bool) or not isinstance(clip_epsilon, int | float):
         raise TypeError(f"clip_epsilon must be a float in (0, 1), got {clip_epsilon!r}")
-    if not 0.0 < clip_epsilon < 1.0:
-        raise ValueError(f"clip_epsilon must be in (0, 1), got {clip_epsilon!r}")
-    if aggregation not in dwc.AGGREGATIONS:
-        raise ValueError(f"aggregation must be one of {dwc.AGGREGATIONS}, got {aggregation!r}")
-    if not is_target > 0.0:
-        raise ValueError(f"is_target (J_target) must be > 0, got {is_target!r}")
-    if not is_factor > 1.0:
-        raise ValueError(f"is_factor (k of Eq. 12) must be > 1, got {is_factor!r}")
-    if len(alpha_is_bounds) != 2 or not 0.0 < alpha_is_bounds[0] <= alpha_is_bounds[1]:
-        raise ValueError(
-            f"alpha_is_bounds must be (low, high) with 0 < low <= high, got {alpha_is_bounds!r}"
-        )
-    if not alpha_is_bounds[0] <= alpha_is_init <= alpha_is_bounds[1]:
-        raise ValueError(
-            f"alpha_is_init must lie in alpha_is_bounds {alpha_is_bounds}, got {alpha_is_init!r}"
-        )
+    bounds.clip_epsilon(clip_epsilon)
+    bounds.aggregation(aggregation)
+    bounds.is_target(is_target)
+    bounds.is_factor(is_factor)
+    bounds.require(len(alpha_is_bounds) == 2, "alpha_is_bounds", alpha_is_bounds, "(low, high)")
+    bounds.alpha_is(alpha_is_init, *alpha_is_bounds)

@@ -17,7 +17,7 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.utils import NestedKey
 from torch import Tensor
 
-from quadrl import keys
+from quadrl import bounds, keys
 from quadrl.distributions import per_dimension_log_prob
 from quadrl.objectives.loss import IS_TRACE, ON_POLICY
 
@@ -60,8 +60,8 @@ def truncated_is_gae(
     Returns:
         ``(advantage, value_target)``, each shaped like ``reward``.
     """
-    if not 0.0 <= gamma <= 1.0 or not 0.0 <= lmbda <= 1.0:
-        raise ValueError(f"gamma and lmbda must be in [0, 1], got {gamma!r} and {lmbda!r}")
+    bounds.discount(gamma, "gamma")
+    bounds.discount(lmbda, "lmbda")
     inputs = {
         "value": value,
         "next_value": next_value,
@@ -133,12 +133,10 @@ class BatchReuseBuffer:
         value_target_key: NestedKey = "value_target",
         on_policy_key: NestedKey = ON_POLICY,
     ) -> None:
-        if isinstance(capacity, bool) or not isinstance(capacity, int) or capacity < 1:
-            raise ValueError(f"capacity must be an int >= 1, got {capacity!r}")
-        if not max_ratio_deviation > 0.0:
-            raise ValueError(f"max_ratio_deviation must be > 0, got {max_ratio_deviation!r}")
-        if not 0.0 <= gamma <= 1.0 or not 0.0 <= lmbda <= 1.0:
-            raise ValueError(f"gamma and lmbda must be in [0, 1], got {gamma!r} and {lmbda!r}")
+        bounds.reuse_capacity(capacity)
+        bounds.ratio_deviation(max_ratio_deviation)
+        bounds.discount(gamma, "gamma")
+        bounds.discount(lmbda, "lmbda")
         self.capacity = capacity
         self.max_ratio_deviation = float(max_ratio_deviation)
         self.gamma = float(gamma)

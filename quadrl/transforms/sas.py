@@ -6,7 +6,7 @@ from tensordict import TensorDictBase
 from torchrl.data import Bounded, Composite, TensorSpec
 from torchrl.envs.transforms import Transform
 
-from quadrl import keys
+from quadrl import bounds, keys
 from quadrl.controllers.laws import PDGains, get_preset, pd_throttle, sas_throttle
 
 
@@ -38,8 +38,7 @@ class StabilityAugmentationTransform(Transform):
         self.gains = get_preset(gains) if isinstance(gains, str) else gains
         if not isinstance(self.gains, PDGains):
             raise TypeError(f"gains must be PDGains or a preset name, got {gains!r}")
-        if not (isinstance(residual_limit, int | float) and residual_limit > 0):
-            raise ValueError(f"residual_limit must be > 0, got {residual_limit!r}")
+        bounds.residual_limit(residual_limit)
         if total_lift is not None and not 0 < total_lift <= 4:
             raise ValueError(f"total_lift must be in (0, 4], got {total_lift!r}")
         self.residual_limit = float(residual_limit)

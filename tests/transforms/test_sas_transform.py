@@ -189,8 +189,8 @@ def test_wrong_shape_residual_raises_naming_the_shape(shape):
 @pytest.mark.parametrize(
     ("kwargs", "exc", "match"),
     [
-        ({"residual_limit": 0.0}, ValueError, "residual_limit must be > 0, got 0.0"),
-        ({"residual_limit": -0.1}, ValueError, "residual_limit must be > 0, got -0.1"),
+        ({"residual_limit": 0.0}, ValueError, "residual_limit=0.0 is invalid: expected > 0"),
+        ({"residual_limit": -0.1}, ValueError, "residual_limit=-0.1 is invalid: expected > 0"),
         ({"total_lift": 5.0}, ValueError, r"total_lift must be in \(0, 4\], got 5.0"),
         ({"gains": "param_iv"}, ValueError, "unknown PD preset 'param_iv'"),
         ({"gains": (1.0, 2.0)}, TypeError, r"gains must be PDGains or a preset name, got \(1.0"),

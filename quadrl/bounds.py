@@ -1,0 +1,85 @@
+"""The valid values of the learning hyperparameters that a library constructor and the
+config schema both take: each bound is defined once, here, and reported under the caller's
+name for the value (a constructor argument, or the config key).
+
+The rule (``docs/architecture.md``, Validation): a bound lives with the lowest layer that
+takes the value. The airframe's bounds are the dynamics' own (``QuadrotorParams``,
+:func:`quadrl.dynamics.nonideal.check_value`); the losses', the reuse buffer's and the SAS
+transform's are here, below both :mod:`quadrl.config` (which checks a config at load time,
+before any work) and the constructors (which check what Python callers pass). Each check
+raises ``ValueError("<name>=<value> is invalid: expected <what>")``; the schema re-raises
+it as :class:`~quadrl.errors.ConfigError`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+AGGREGATIONS = ("product", "mean")
+"""How DWC combines the per-dimension clipped ratios (Eq. 11): ``product`` (DISC) or
+``mean``."""
+
+
+def _finite(x: Any) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def require(cond: bool, name: str, value: Any, expected: str) -> None:
+    """Raise ``ValueError("<name>=<value!r> is invalid: expected <expected>")`` unless
+    ``cond``."""
+    if not cond:
+        raise ValueError(f"{name}={value!r} is invalid: expected {expected}")
+
+
+def clip_epsilon(value: Any, name: str = "clip_epsilon") -> None:
+    """PPO's clip range eps (Eqs. 6, 13): ``0 < eps < 1``."""
+    require(_finite(value) and 0 < value < 1, name, value, "0 < clip_epsilon < 1")
+
+
+def aggregation(value: Any, name: str = "aggregation") -> None:
+    require(value in AGGREGATIONS, name, value, f"one of {AGGREGATIONS}")
+
+
+def is_target(value: Any, name: str = "is_target") -> None:
+    """J_target of Eq. 12: ``> 0``."""
+    require(_finite(value) and value > 0, name, value, "> 0")
+
+
+def is_factor(value: Any, name: str = "is_factor") -> None:
+    """k of Eq. 12: ``> 1``."""
+    require(_finite(value) and value > 1, name, value, "> 1")
+
+
+def alpha_is(
+    init: Any,
+    low: Any,
+    high: Any,
+    name: str = "alpha_is_init",
+    bounds_name: str = "alpha_is_bounds",
+) -> None:
+    """alpha_IS's clamp and start (Eq. 12): ``0 < low <= high``, ``low <= init <= high``."""
+    ok = _finite(low) and _finite(high) and 0 < low <= high
+    require(ok, bounds_name, (low, high), "(low, high) with 0 < low <= high")
+    require(_finite(init) and low <= init <= high, name, init, f"in [{low}, {high}]")
+
+
+def discount(value: Any, name: str) -> None:
+    """gamma or lambda of GAE: in ``[0, 1]``."""
+    require(_finite(value) and 0 <= value <= 1, name, value, "in [0, 1]")
+
+
+def reuse_capacity(value: Any, name: str = "capacity") -> None:
+    """Batches DISC's reuse buffer keeps: an int ``>= 1``."""
+    ok = isinstance(value, int) and not isinstance(value, bool) and value >= 1
+    require(ok, name, value, "an int >= 1")
+
+
+def ratio_deviation(value: Any, name: str = "max_ratio_deviation") -> None:
+    """Largest mean ``|rho_d - 1|`` of a reused batch: ``> 0``."""
+    require(_finite(value) and value > 0, name, value, "> 0")
+
+
+def residual_limit(value: Any, name: str = "residual_limit") -> None:
+    """Half-width of the SAS residual action (throttle): ``> 0``."""
+    require(_finite(value) and value > 0, name, value, "> 0")
