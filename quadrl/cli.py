@@ -121,6 +121,10 @@ def _unknown_key(cause: Any) -> str:
     if obj is not None and dataclasses.is_dataclass(obj):
         prefix = key.rsplit(".", 1)[0] + "." if "." in key else ""
         valid = [prefix + f.name for f in dataclasses.fields(obj)]
+    elif "." in key:  # an open mapping (env.distributions.NAME): new entries take a +
+        parent = getattr(cause, "parent_node", None)
+        entries = f" (set: {', '.join(map(str, parent.keys()))})" if parent else ""
+        return f"{key} is not set{entries}: add a new entry with +{key}=VALUE"
     return f"{key} is not a config key{did_you_mean(key, valid)}"
 
 

@@ -19,6 +19,9 @@ from quadrl.results.io import TRAJECTORIES_FILE, Trajectories
 ZOOM_FRACTION = 0.3
 """An inset zooms on the transient when it is over before this share of the run."""
 RUN_CMAP = "viridis"
+MAX_AIRFRAME_ROWS = 16
+"""Runs on up to this many airframes get a row each (small multiples); more are pooled
+into one row of medians with min-max bands."""
 
 
 def _load(path: str | Path) -> Trajectories:
@@ -72,6 +75,33 @@ def transient_end_s(trajs: Sequence[Trajectories], runs: Sequence[Sequence[int]]
 
 def _runs_of(t: Trajectories, runs: Sequence[int] | None) -> list[int]:
     return list(range(t.num_runs)) if runs is None else [i for i in runs if i < t.num_runs]
+
+
+def airframe_label(t: Trajectories, run: int, fields: Sequence[str] | None = None) -> str:
+    """What sets a run's airframe apart: its arm length and swept ``scenario.params``
+    (``fields``: those of them to name; default all)."""
+    names = ["arm_length", *t.params] if fields is None else list(fields)
+    parts = [f"L = {float(t.arm_length[run]):g} m"] if "arm_length" in names else []
+    parts += [f"{k} = {float(v[run]):g}" for k, v in t.params.items() if k in names]
+    return ", ".join(parts)
+
+
+def _airframes(
+    files: Sequence[Trajectories], idx: Sequence[Sequence[int]]
+) -> dict[str, list[tuple[Trajectories, int]]]:
+    """``{airframe label: [(file, run), ...]}`` in order of first appearance; the label
+    names the fields that vary over the runs."""
+    values: dict[str, set[float]] = {}
+    for t, runs in zip(files, idx, strict=True):
+        columns = {"arm_length": t.arm_length, **t.params}
+        for k, v in columns.items():
+            values.setdefault(k, set()).update(float(v[i]) for i in runs)
+    varying = [k for k, v in values.items() if len(v) > 1]
+    out: dict[str, list[tuple[Trajectories, int]]] = {}
+    for t, runs in zip(files, idx, strict=True):
+        for i in runs:
+            out.setdefault(airframe_label(t, i, varying), []).append((t, i))
+    return out
 
 
 def _run_colouring(t: Trajectories, idx: list[int]) -> tuple[NDArray[np.float64], str]:
@@ -133,13 +163,19 @@ def responses_figure(
     - Files of a scenario with one run each (Figs. 8, 15, 19): one row, one colour per
       controller; a controller given by several files (seeds) is drawn as the median
       over them with a min-max band (the legend, beside the row, says how many).
-    - Files with several runs (arm lengths, starts: Figs. 10, 12): one row per controller
-      (its first file), the runs coloured by arm length (or start magnitude) on a
-      colour bar, so each run can be told apart.
+    - Files with several runs on several airframes (arm lengths, swept
+      ``scenario.params``: Fig. 10): small multiples, one row per airframe with every
+      controller in its colour; a controller with several runs there (starts, seeds) is
+      drawn as their median with a min-max band. Beyond :data:`MAX_AIRFRAME_ROWS`
+      airframes, one row pools them all the same way. Overlaying every airframe's trace
+      in one panel hid them in one solid band.
+    - Files with several runs on one airframe (starts: Fig. 12): one row per controller
+      (its first file), the runs coloured by start magnitude on a colour bar, so each
+      run can be told apart.
 
     The target is dashed; a run that left the envelope ends at its exit, marked ``x``.
-    When the transient is over early (before 30 % of the run), each panel gets an inset
-    zoomed on it.
+    When the transient is over early (before 30 % of the run), each panel but the small
+    multiples gets an inset zoomed on it.
 
     Args:
         paths: ``trajectories.npz`` files or the dirs holding them.
@@ -153,25 +189,44 @@ def responses_figure(
         raise ValueError("plot_attitude_responses needs at least one trajectories file")
     names = dict(labels or {})
     colours = colour_map([t.controller for t in trajs])
-    # rows: (scenario, controller or None for an overlay row, files)
-    rows: list[tuple[str, str | None, list[Trajectories]]] = []
+    rows: list[_Row] = []
     for scen in dict.fromkeys(t.scenario for t in trajs):
         files = [t for t in trajs if t.scenario == scen]
-        if max(len(_runs_of(t, runs)) for t in files) > 1:
-            for c in dict.fromkeys(t.controller for t in files):
-                rows.append((scen, c, [next(t for t in files if t.controller == c)]))
-        else:
-            rows.append((scen, None, files))
-    fig = new_figure(12.0, 3.0 * len(rows) + 0.5)
-    axes = np.atleast_2d(fig.subplots(len(rows), 3, squeeze=False))
-    for row, (scen, ctrl, files) in enumerate(rows):
         idx = [_runs_of(t, runs) for t in files]
+        if max(len(i) for i in idx) <= 1:  # one run per file: one overlay row
+            members = [(t, i[0]) for t, i in zip(files, idx, strict=True) if i]
+            rows.append(_Row(scen, None, None, members, "seeds"))
+            continue
+        groups = _airframes(files, idx)
+        if len(groups) == 1:  # starts on one airframe: a row per controller, runs coloured
+            for c in dict.fromkeys(t.controller for t in files):
+                first = next(t for t in files if t.controller == c)
+                rows.append(_Row(scen, c, None, [(first, i) for i in _runs_of(first, runs)]))
+        elif len(groups) <= MAX_AIRFRAME_ROWS:  # small multiples: a row per airframe
+            rows += [_Row(scen, None, label, m, "runs") for label, m in groups.items()]
+        else:
+            members = [m for ms in groups.values() for m in ms]
+            rows.append(_Row(scen, None, f"all {len(groups)} airframes", members, "runs"))
+    rows = [r for r in rows if r.members]
+    if not rows:
+        raise ValueError("plot_attitude_responses: no run to draw (check runs=)")
+    small = [r.airframe is not None for r in rows]
+    fig = new_figure(12.0, sum(2.0 if a else 3.0 for a in small) + 0.5)
+    axes = np.atleast_2d(fig.subplots(len(rows), 3, squeeze=False))
+    previous_legend: list[str] = []
+    for row, r in enumerate(rows):
+        files = []
+        for t, _ in r.members:  # the row's files in order (Trajectories are not hashable)
+            if not any(t is u for u in files):
+                files.append(t)
+        idx = [[i for u, i in r.members if u is t] for t in files]
         duration = float(files[0].time[-1])
         t_end = transient_end_s(files, idx)
-        zoom = inset if inset is not None else 0 < t_end <= ZOOM_FRACTION * duration
+        auto = r.airframe is None and 0 < t_end <= ZOOM_FRACTION * duration
+        zoom = inset if inset is not None else auto
         t_zoom = min(duration, max(2.0 * t_end, 5 * files[0].dt))
         sm, what = None, ""
-        if ctrl is not None:
+        if r.controller is not None:
             values, what = _run_colouring(files[0], idx[0])
             lo, hi = float(values.min()), float(values.max())
             norm = Normalize(lo, hi) if hi > lo else Normalize(lo - 1.0, hi + 1.0)
@@ -179,48 +234,64 @@ def responses_figure(
         for a in range(3):
             ax = axes[row, a]
             if sm is None:
-                traces = _overlay_traces(files, idx, a, colours, names)
+                traces = _overlay_traces(r.members, a, colours, names, r.unit)
             else:
                 traces = _run_traces(files[0], idx[0], a, values, sm)
-            _draw(ax, traces, 1.5 if sm is None else 1.0)
+            _draw(ax, traces, 1.5 if sm is None and r.airframe is None else 1.0)
             target = files[0].desired_deg[0, :, a]
             ax.plot(files[0].time, target, "k--", lw=0.8, label="target")
             if zoom and traces:
                 _inset(ax, traces, target, t_zoom)
-            who = "" if ctrl is None else f" ({names.get(ctrl, ctrl)})"
-            ax.set_title(f"{scen}{who}: {AXIS_LABELS[a]}")
+            if r.airframe is not None:
+                ax.set_title(f"{r.scenario}, {r.airframe}: {AXIS_LABELS[a]}", fontsize=7)
+            else:
+                who = "" if r.controller is None else f" ({names.get(r.controller, r.controller)})"
+                ax.set_title(f"{r.scenario}{who}: {AXIS_LABELS[a]}")
             ax.set_xlabel("time [s]")
             ax.set_ylabel("angle [deg]")
             ax.grid(alpha=0.3)
         if sm is None:
-            # beside the row, where it hides no trace
-            axes[row, 2].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
+            # beside the row, where it hides no trace; once for rows that repeat it
+            legend = list(axes[row, 2].get_legend_handles_labels()[1])
+            if legend != previous_legend or r.airframe is None:
+                axes[row, 2].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
+            previous_legend = legend
         else:
             fig.colorbar(sm, ax=list(axes[row]), label=what, shrink=0.9)
+            previous_legend = []
     if title:
         fig.suptitle(title)
     return fig
 
 
+@dataclass
+class _Row:
+    """One row of :func:`responses_figure`: the runs drawn in its three panels."""
+
+    scenario: str
+    controller: str | None  # the controller of a row of runs coloured on a colour bar
+    airframe: str | None  # the airframe of a small-multiples row (or the pooled ones)
+    members: list[tuple[Trajectories, int]]  # (file, run) pairs
+    unit: str = "runs"  # what a median row pools: "seeds" (files) or "runs"
+
+
 def _overlay_traces(
-    files: Sequence[Trajectories],
-    idx: Sequence[Sequence[int]],
+    members: Sequence[tuple[Trajectories, int]],
     axis: int,
     colours: Mapping[str, str],
     names: Mapping[str, str],
+    unit: str = "seeds",
 ) -> list[Trace]:
-    """One trace per controller: its only file as is, or the median of its files (seeds)
-    with a min-max band."""
+    """One trace per controller: its only run as is, or the median of its runs (seeds, or
+    starts and seeds on one airframe) with a min-max band."""
     out = []
-    for ctrl in dict.fromkeys(t.controller for t in files):
-        mine = [(t, i) for t, i in zip(files, idx, strict=True) if t.controller == ctrl and i]
-        if not mine:
-            continue
-        ys = np.stack([masked_attitude(t, i[0], axis) for t, i in mine])
+    for ctrl in dict.fromkeys(t.controller for t, _ in members):
+        mine = [(t, i) for t, i in members if t.controller == ctrl]
+        ys = np.stack([masked_attitude(t, i, axis) for t, i in mine])
         name = names.get(ctrl, ctrl)
         t0 = mine[0][0]
         if len(mine) == 1:
-            out.append(Trace(t0.time, ys[0], colours[ctrl], name, _exit_index(t0, mine[0][1][0])))
+            out.append(Trace(t0.time, ys[0], colours[ctrl], name, _exit_index(t0, mine[0][1])))
             continue
         with np.errstate(all="ignore"):
             alive = np.isfinite(ys)
@@ -229,9 +300,9 @@ def _overlay_traces(
             hi = np.nanmax(np.where(alive, ys, -np.inf), axis=0)
         lo = np.where(alive.any(0), lo, np.nan)
         hi = np.where(alive.any(0), hi, np.nan)
-        left = sum(_exit_index(t, i[0]) is not None for t, i in mine)
+        left = sum(_exit_index(t, i) is not None for t, i in mine)
         note = f", {left} left the envelope" if left else ""
-        label = f"{name} (median, min-max band of {len(mine)} seeds{note})"
+        label = f"{name} (median, min-max band of {len(mine)} {unit}{note})"
         out.append(Trace(t0.time, med, colours[ctrl], label, None, (lo, hi)))
     return out
 

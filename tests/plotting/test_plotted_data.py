@@ -124,23 +124,79 @@ def test_seeds_are_drawn_as_median_and_band(tmp_path):
     assert legend == ["ppo (median, min-max band of 3 seeds)", "pid", "target"]
 
 
-def test_runs_of_several_arm_lengths_get_a_colour_each(tmp_path):
+def _solid_traces(ax) -> list:
+    return [ln for ln in ax.get_lines() if ln.get_linestyle() == "-" and len(ln.get_xdata()) > 1]
+
+
+def test_runs_on_several_airframes_are_small_multiples(tmp_path):
+    # Fig. 10: one row per arm length, each controller's run of that airframe in its
+    # colour; not every airframe's trace overlaid in one panel
     arms = [0.1, 0.6, 1.2]
     att = np.stack([_decay([-15, -10, -10], 0.1 + 0.2 * k) for k in range(3)])
-    path = _save(tmp_path, "pid", _traj("pid", att, arms, exit_at={2: 150}))
+    pid = _save(tmp_path, "pid", _traj("pid", att, arms, exit_at={2: 150}))
+    ppo = _save(tmp_path, "ppo", _traj("ppo", 0.5 * att, arms))
+    fig = responses.responses_figure([pid, ppo], inset=False)
+    panels = [ax for ax in fig.axes if ax.get_title()]
+    assert len(panels) == 9  # 3 airframes x 3 axes, no colour bar
+    for k, arm in enumerate(arms):
+        for a in range(3):
+            ax = panels[3 * k + a]
+            assert f"L = {arm:g} m" in ax.get_title()
+            lines = _solid_traces(ax)
+            assert [ln.get_label() for ln in lines] == ["pid", "ppo"]
+            expect = np.where(np.arange(201) < (150 if k == 2 else 201), att[k, :, a], np.nan)
+            np.testing.assert_allclose(lines[0].get_ydata(), expect)
+            np.testing.assert_allclose(lines[1].get_ydata(), 0.5 * att[k, :, a])
+            assert lines[0].get_color() != lines[1].get_color()
+    # the run that left the envelope ends at its last inside sample, marked x
+    marks = [ln for ln in panels[6].get_lines() if ln.get_marker() == "x"]
+    assert len(marks) == 1 and marks[0].get_xdata()[0] == pytest.approx(149 * DT)
+    # one legend for the rows that repeat it
+    assert sum(ax.get_legend() is not None for ax in fig.axes) == 1
+
+
+def test_several_starts_on_an_airframe_are_a_median_and_band(tmp_path):
+    # two starts on each of two airframes (and a swept lag): per panel the median of the
+    # two runs with their min-max band; only the varying field names the row
+    att = np.stack([_decay([-15, -10, -10], tau) for tau in (0.1, 0.3, 0.2, 0.4)])
+    traj = _traj("pd", att, [0.3, 0.3, 0.9, 0.9])
+    traj.params = {"motor_tau_rise": np.array([0.02, 0.02, 0.02, 0.02])}
+    path = _save(tmp_path, "pd", traj)
     fig = responses.responses_figure([path], inset=False)
-    ax = fig.axes[0]
-    traces = [ln for ln in ax.get_lines() if ln.get_linestyle() == "-" and len(ln.get_xdata()) > 1]
+    panels = [ax for ax in fig.axes if ax.get_title()]
+    assert len(panels) == 6
+    assert "motor_tau_rise" not in panels[0].get_title()  # the same on every run
+    for k in range(2):
+        ax = panels[3 * k]
+        (line,) = _solid_traces(ax)
+        assert line.get_label() == "pd (median, min-max band of 2 runs)"
+        np.testing.assert_allclose(line.get_ydata(), np.median(att[2 * k : 2 * k + 2, :, 0], 0))
+        band = ax.collections[0].get_paths()[0].vertices[:, 1]
+        assert band.min() == pytest.approx(att[2 * k : 2 * k + 2, :, 0].min())
+
+
+def test_many_airframes_are_pooled_into_one_row(tmp_path, monkeypatch):
+    monkeypatch.setattr(responses, "MAX_AIRFRAME_ROWS", 2)
+    arms = [0.1, 0.6, 1.2]
+    att = np.stack([_decay([-15, -10, -10], 0.1 + 0.2 * k) for k in range(3)])
+    fig = responses.responses_figure([_save(tmp_path, "pid", _traj("pid", att, arms))])
+    panels = [ax for ax in fig.axes if ax.get_title()]
+    assert len(panels) == 3 and "all 3 airframes" in panels[0].get_title()
+    (line,) = _solid_traces(panels[0])
+    np.testing.assert_allclose(line.get_ydata(), np.median(att[:, :, 0], 0))
+
+
+def test_starts_on_one_airframe_get_a_colour_each(tmp_path):
+    starts = [[-5, -5, -5], [-15, -10, -10], [-30, -20, -10]]
+    att = np.stack([_decay(s, 0.2) for s in starts])
+    path = _save(tmp_path, "pid", _traj("pid", att, [0.31] * 3))
+    fig = responses.responses_figure([path], inset=False)
+    traces = _solid_traces(fig.axes[0])
     assert len(traces) == 3
     for k, ln in enumerate(traces):
-        expect = np.where(np.arange(201) < (150 if k == 2 else 201), att[k, :, 0], np.nan)
-        np.testing.assert_allclose(ln.get_ydata(), expect)
+        np.testing.assert_allclose(ln.get_ydata(), att[k, :, 0])
     assert len({ln.get_color() for ln in traces}) == 3  # told apart by colour
-    cbar = fig.axes[-1]
-    assert cbar.get_ylabel() == "arm length L [m]"
-    # the run that left the envelope ends at its last inside sample, marked x
-    marks = [ln for ln in ax.get_lines() if ln.get_marker() == "x"]
-    assert len(marks) == 1 and marks[0].get_xdata()[0] == pytest.approx(149 * DT)
+    assert fig.axes[-1].get_ylabel() == "|initial attitude| [deg]"
 
 
 def test_a_short_transient_gets_a_zoomed_inset(tmp_path):

@@ -77,16 +77,26 @@ def test_each_response_panel_plots_that_axis_of_the_trajectories(eval_dirs, tmp_
     t.save(tmp_path / "trajectories.npz")
     plotting.plot_attitude_responses([tmp_path / "trajectories.npz"], tmp_path / "r.png")
     (fig,) = figures
-    panels = fig.axes[:3]
-    for a, ax in enumerate(panels):
-        lines = _solid_lines(ax)
-        assert len(lines) == t.num_runs
-        for i, line in enumerate(lines):
+    # 3 arm lengths x 2 starts: one row per arm length (small multiples), each panel the
+    # median of that airframe's two runs (over those still inside the envelope)
+    arms = list(dict.fromkeys(t.arm_length.tolist()))
+    panels = [ax for ax in fig.axes if ax.get_title()]
+    assert len(panels) == 3 * len(arms) == 9
+    for k, arm in enumerate(arms):
+        runs = np.flatnonzero(t.arm_length == arm)
+        assert len(runs) == 2
+        for a in range(3):
+            ax = panels[3 * k + a]
+            assert f"L = {arm:g} m" in ax.get_title()
+            (line,) = _solid_lines(ax)
             np.testing.assert_array_equal(line.get_xdata(), t.time)
-            expected = np.where(t.alive[i], t.attitude_deg[i, :, a], np.nan)
-            np.testing.assert_array_equal(line.get_ydata(), expected, err_msg=f"axis {a} run {i}")
-        (target,) = [ln for ln in ax.get_lines() if ln.get_linestyle() == "--"]
-        np.testing.assert_array_equal(target.get_ydata(), t.desired_deg[0, :, a])
+            ys = np.where(t.alive[runs], t.attitude_deg[runs, :, a], np.nan)
+            np.testing.assert_allclose(line.get_ydata(), np.nanmedian(ys, axis=0))
+            band = ax.collections[0].get_paths()[0].vertices[:, 1]
+            assert band.min() == pytest.approx(np.nanmin(ys))
+            assert band.max() == pytest.approx(np.nanmax(ys))
+            (target,) = [ln for ln in ax.get_lines() if ln.get_linestyle() == "--"]
+            np.testing.assert_array_equal(target.get_ydata(), t.desired_deg[0, :, a])
 
 
 @pytest.mark.parametrize("metric", ["steady_state_mae_deg", "iae_deg_s", "settling_time_s"])

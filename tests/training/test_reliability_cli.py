@@ -85,6 +85,12 @@ def _hydra_error(config: str, *overrides: str) -> BaseException:
         ("config", "hydra/launcher=nope", "hydra/launcher=nope is invalid"),
         ("config", "optim.lrr=1", "optim.lrr is not a config key (did you mean optim.lr?)"),
         ("config", "nogroup=x", "nogroup is not a config key"),
+        (  # an open mapping: a new entry needs Hydra's +
+            "config",
+            "env.distributions.train.arm_length=[0.1,0.2]",
+            "env.distributions.train is not set: add a new entry with "
+            "+env.distributions.train=VALUE",
+        ),
         ("config", "collector.total_frames=abc", "collector.total_frames=abc is invalid: Value"),
         ("config", "model.hidden=1.5", "model.hidden=1.5 is invalid"),
         ("config", "optim=x", "optim=x is invalid"),
