@@ -121,11 +121,29 @@ def _unknown_key(cause: Any) -> str:
     if obj is not None and dataclasses.is_dataclass(obj):
         prefix = key.rsplit(".", 1)[0] + "." if "." in key else ""
         valid = [prefix + f.name for f in dataclasses.fields(obj)]
+        # a key set one level up (scenario.params.arm_length: arm lengths are swept with
+        # scenario.arm_length) beats a sibling that is merely spelt alike (total_lift)
+        leaf = key.rsplit(".", 1)[-1]
+        if not any(v.rsplit(".", 1)[-1] == leaf for v in valid):
+            valid = [k for k in [_ancestor_key(cause, leaf)] if k] or valid
     elif "." in key:  # an open mapping (env.distributions.NAME): new entries take a +
         parent = getattr(cause, "parent_node", None)
         entries = f" (set: {', '.join(map(str, parent.keys()))})" if parent else ""
         return f"{key} is not set{entries}: add a new entry with +{key}=VALUE"
     return f"{key} is not a config key{did_you_mean(key, valid)}"
+
+
+def _ancestor_key(cause: Any, leaf: str) -> str | None:
+    """The full key of ``leaf`` in the nearest config node above the unknown key's parent
+    that has it, or None."""
+    node = getattr(cause, "parent_node", None)
+    node = node._get_parent() if node is not None else None
+    while node is not None:
+        if hasattr(node, "keys") and leaf in map(str, node.keys()):
+            path = node._get_full_key(None)
+            return f"{path}.{leaf}" if path else leaf
+        node = node._get_parent()
+    return None
 
 
 def hydra_failure(err: BaseException) -> ConfigError | OSError | QuadrlError | None:

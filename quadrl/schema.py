@@ -65,9 +65,22 @@ def field_doc(f: dataclasses.Field) -> FieldDoc | None:
 
 
 def did_you_mean(key: str, valid: list[str]) -> str:
-    """`` (did you mean KEY?)`` for the valid key with the same last part, else the closest
-    spelling, else ``""``: the hint of an unknown config key's one-line error."""
-    leaf = key.rsplit(".", 1)[-1]
-    same_leaf = [v for v in valid if v.rsplit(".", 1)[-1] == leaf]
+    """`` (did you mean KEY?)`` for the valid key with the same last part (the one sharing
+    the most leading parts with ``key`` where several do: ``scenario.params.arm_length`` ->
+    ``scenario.arm_length``, not ``env.params.arm_length``), else the closest spelling,
+    else ``""``: the hint of an unknown config key's one-line error."""
+    parts = key.split(".")
+    same_leaf = [v for v in valid if v.rsplit(".", 1)[-1] == parts[-1]]
+    same_leaf.sort(key=lambda v: -_shared_prefix(parts, v.split(".")))  # stable: ties keep order
     close = same_leaf or difflib.get_close_matches(key, valid, n=1, cutoff=0.6)
     return f" (did you mean {close[0]}?)" if close else ""
+
+
+def _shared_prefix(a: list[str], b: list[str]) -> int:
+    """How many leading dotted parts ``a`` and ``b`` share."""
+    n = 0
+    for x, y in zip(a, b, strict=False):
+        if x != y:
+            break
+        n += 1
+    return n

@@ -165,6 +165,9 @@ def test_bad_arguments_exit_2_without_traceback(tmp_path):
         (["--quick", "--max-train-s", "0"], "--max-train-s"),
         (["--quick", "--variants", "nope"], "variants"),
     ]:
-        res = _run(*args, timeout=60)
+        # Each case is rejected before any work, in seconds on a quiet machine; the bound only
+        # catches a case that starts a study by mistake, and is generous so that a loaded
+        # machine (the interpreter and torch import alone) cannot trip it (it did at 60 s).
+        res = _run(*args, timeout=300)
         assert res.returncode == 2, args
         assert expected in res.stderr and "Traceback" not in res.stderr, (args, res.stderr)

@@ -21,6 +21,7 @@ from quadrl.config import register_configs
 from quadrl.errors import IO_EXIT_CODE, ConfigError
 from quadrl.evaluation.config import register_eval_configs
 from quadrl.rundir import RunDir
+from quadrl.schema import did_you_mean
 
 ROOT = Path(__file__).resolve().parents[2]
 CONF = str(ROOT / "conf")
@@ -99,6 +100,18 @@ def _hydra_error(config: str, *overrides: str) -> BaseException:
         ("eval", "scenario=nope", "scenario=nope is invalid: scenario has no config 'nope'"),
         ("eval", "metrics.band_degg=1", "metrics.band_degg is not a config key (did you mean"),
         ("eval", "scenario.duration_s=abc", "scenario.duration_s=abc is invalid"),
+        (  # arm lengths are swept one level up, not under params (was: "did you mean
+            # scenario.params.total_lift?", the sibling spelt most alike)
+            "eval",
+            "scenario.params.arm_length=[0.3,0.6]",
+            "scenario.params.arm_length is not a config key (did you mean scenario.arm_length?)",
+        ),
+        (  # a misspelt params field still gets its sibling
+            "eval",
+            "scenario.params.total_lif=1",
+            "scenario.params.total_lif is not a config key (did you mean "
+            "scenario.params.total_lift?)",
+        ),
     ],
 )
 def test_hydra_composition_errors_become_one_config_line(monkeypatch, config, override, message):
@@ -106,6 +119,15 @@ def test_hydra_composition_errors_become_one_config_line(monkeypatch, config, ov
     failure = cli.hydra_failure(_hydra_error(config, override))
     assert isinstance(failure, ConfigError), failure
     assert message in str(failure) and "\n" not in str(failure), str(failure)
+
+
+def test_did_you_mean_prefers_the_nearest_key_with_the_same_leaf():
+    valid = ["env.params.arm_length", "scenario.arm_length", "scenario.params.total_lift"]
+    hint = did_you_mean("scenario.params.arm_length", valid)  # was: the first, env.params.*
+    assert hint == " (did you mean scenario.arm_length?)"
+    assert did_you_mean("env.paramz.arm_length", valid) == " (did you mean env.params.arm_length?)"
+    assert did_you_mean("scenario.params.total_lif", valid).endswith("params.total_lift?)")
+    assert did_you_mean("optim.zzz", valid) == ""
 
 
 def test_hydra_reporting_exits_with_the_code_or_hands_bugs_and_debug_back(monkeypatch, capsys):
