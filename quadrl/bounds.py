@@ -1,5 +1,6 @@
-"""The valid values of the learning hyperparameters that a library constructor and the
-config schema both take: each bound is defined once, here, and reported under the caller's
+"""The valid values of the hyperparameters that a library constructor and the config
+schema both take (the learning ones, and the env's reward weights, penalties and episode
+length): each bound is defined once, here, and reported under the caller's
 name for the value (a constructor argument, or the config key).
 
 The rule (``docs/architecture.md``, Validation): a bound lives with the lowest layer that
@@ -30,6 +31,27 @@ def require(cond: bool, name: str, value: Any, expected: str) -> None:
     ``cond``."""
     if not cond:
         raise ValueError(f"{name}={value!r} is invalid: expected {expected}")
+
+
+def nonnegative(value: Any, name: str) -> None:
+    """A finite number ``>= 0`` (reward weights and penalties, ranges in degrees)."""
+    require(_finite(value) and value >= 0, name, value, "a finite number >= 0")
+
+
+def positive(value: Any, name: str) -> None:
+    """A finite number ``> 0``."""
+    require(_finite(value) and value > 0, name, value, "a finite number > 0")
+
+
+def whole_steps(length_s: Any, dt: float, name: str = "episode_length_s") -> int:
+    """A duration that is a whole number (>= 1) of control steps of ``dt`` seconds, to a
+    relative 1e-6 (so that ``500 * 0.02`` passes); returns the number of steps. A length
+    between steps is refused, not rounded."""
+    positive(length_s, name)
+    steps = length_s / dt
+    ok = steps >= 1 - 1e-9 and abs(steps - round(steps)) < 1e-6 * max(1.0, steps)
+    require(ok, name, length_s, f"a whole number (>= 1) of dt={dt} s steps")
+    return max(1, round(steps))
 
 
 def clip_epsilon(value: Any, name: str = "clip_epsilon") -> None:

@@ -449,22 +449,9 @@ class EnvConfig:
             self.num_envs,
             "an int >= 1",
         )
-        for k in ("alpha", "beta", "init_rate_range_deg"):
-            v = getattr(self, k)
-            _require(_finite(v) and v >= 0, f"env.{k}", v, "a finite number >= 0")
-        _require(
-            _finite(self.episode_length_s) and self.episode_length_s > 0,
-            "env.episode_length_s",
-            self.episode_length_s,
-            "> 0",
-        )
-        steps = self.episode_length_s / self.params.dt
-        _require(
-            steps >= 1 - 1e-9 and abs(steps - round(steps)) < 1e-6 * max(1.0, steps),
-            "env.episode_length_s",
-            self.episode_length_s,
-            f"a whole number (>= 1) of env.params.dt={self.params.dt} steps",
-        )
+        for k in ("alpha", "beta", "init_rate_range_deg", "action_rate_penalty", "hover_penalty"):
+            _bound(bounds.nonnegative, getattr(self, k), f"env.{k}")
+        _bound(bounds.whole_steps, self.episode_length_s, self.params.dt, "env.episode_length_s")
         limit = self.params.angle_limit_deg
         _require(
             _finite(self.init_attitude_range_deg) and 0 <= self.init_attitude_range_deg <= limit,
@@ -499,12 +486,7 @@ class EnvConfig:
             v = getattr(self, k)
             _require(_finite(v) and v > 0, f"env.{k}", v, "a finite number > 0")
         if self.termination_penalty is not None:
-            _require(
-                _finite(self.termination_penalty) and self.termination_penalty >= 0,
-                "env.termination_penalty",
-                self.termination_penalty,
-                "null or >= 0",
-            )
+            _bound(bounds.nonnegative, self.termination_penalty, "env.termination_penalty")
         _require(isinstance(self.compile, bool), "env.compile", self.compile, "true or false")
         _check_env_models(self)
 
@@ -527,18 +509,6 @@ def _check_env_models(cfg: EnvConfig) -> None:
         "env.randomize",
         cfg.randomize,
         f"null or one of env.distributions {sorted(cfg.distributions)}",
-    )
-    _require(
-        _finite(cfg.action_rate_penalty) and cfg.action_rate_penalty >= 0,
-        "env.action_rate_penalty",
-        cfg.action_rate_penalty,
-        "a finite number >= 0",
-    )
-    _require(
-        _finite(cfg.hover_penalty) and cfg.hover_penalty >= 0,
-        "env.hover_penalty",
-        cfg.hover_penalty,
-        "a finite number >= 0",
     )
     _require(
         isinstance(cfg.history, int) and not isinstance(cfg.history, bool) and cfg.history >= 1,

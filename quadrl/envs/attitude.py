@@ -12,7 +12,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from quadrl import keys
+from quadrl import bounds, keys
 from quadrl.controllers.laws import PDGains, sas_throttle
 from quadrl.dynamics import DynamicsCoefficients, NonidealParams, QuadrotorParams, integrate
 from quadrl.dynamics.randomization import draw, parse_distribution
@@ -138,13 +138,13 @@ class QuadrotorAttitudeEnv(EnvBase):
         self.num_envs = num_envs
         self.params = params if params is not None else QuadrotorParams()
         self.state_dtype = dtype
-        _check_nonneg("alpha", alpha)
-        _check_nonneg("beta", beta)
+        bounds.nonnegative(alpha, "alpha")
+        bounds.nonnegative(beta, "beta")
         if termination_penalty is not None:
-            _check_nonneg("termination_penalty", termination_penalty)
-        _check_positive("episode_length_s", episode_length_s)
+            bounds.nonnegative(termination_penalty, "termination_penalty")
+        # refused, not rounded, between control steps (one definition: quadrl.bounds)
+        self.max_steps = bounds.whole_steps(episode_length_s, self.params.dt, "episode_length_s")
         self.alpha, self.beta = float(alpha), float(beta)
-        self.max_steps = max(1, round(episode_length_s / self.params.dt))
         self.validate_actions = validate_actions
         self.stagger_start = bool(stagger_start)
         if not isinstance(compile_step, bool):
@@ -189,7 +189,7 @@ class QuadrotorAttitudeEnv(EnvBase):
         self.init_attitude_range = self._range_rad(
             "init_attitude_range_deg", init_attitude_range_deg, limit_deg
         )
-        _check_nonneg("init_rate_range_deg", init_rate_range_deg)
+        bounds.nonnegative(init_rate_range_deg, "init_rate_range_deg")
         self.init_rate_range = min(math.radians(init_rate_range_deg), self.params.rate_limit)
         self.initial_attitude = (
             None
@@ -212,9 +212,9 @@ class QuadrotorAttitudeEnv(EnvBase):
             else float(self.desired_attitude.abs().max())
         )
         self.termination_penalty = termination_penalty
-        _check_nonneg("action_rate_penalty", action_rate_penalty)
+        bounds.nonnegative(action_rate_penalty, "action_rate_penalty")
         self.action_rate_penalty = float(action_rate_penalty)
-        _check_nonneg("hover_penalty", hover_penalty)
+        bounds.nonnegative(hover_penalty, "hover_penalty")
         self.hover_penalty = float(hover_penalty)
         self.worst_step_reward = worst_step_reward(
             self.alpha,
@@ -769,23 +769,3 @@ def compiled_transition() -> Any:
     """:func:`transition` through ``torch.compile``, one wrapper per process (its compiled
     graphs, one per shape, dtype and device, are shared by every env)."""
     return torch.compile(transition)
-
-
-def _check_nonneg(name: str, value: float) -> None:
-    if (
-        isinstance(value, bool)
-        or not isinstance(value, int | float)
-        or not math.isfinite(value)
-        or value < 0
-    ):
-        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-
-
-def _check_positive(name: str, value: float) -> None:
-    if (
-        isinstance(value, bool)
-        or not isinstance(value, int | float)
-        or not math.isfinite(value)
-        or value <= 0
-    ):
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")

@@ -345,15 +345,15 @@ BAD_ARGS = [
     ),
     (
         {"alpha": -1.0},
-        "alpha must be a finite number >= 0, got -1.0",
+        "alpha=-1.0 is invalid: expected a finite number >= 0",
     ),
     (
         {"termination_penalty": math.nan},
-        "termination_penalty must be a finite number >= 0, got nan",
+        "termination_penalty=nan is invalid: expected a finite number >= 0",
     ),
     (
         {"episode_length_s": 0.0},
-        "episode_length_s must be a finite number > 0, got 0.0",
+        "episode_length_s=0.0 is invalid: expected a finite number > 0",
     ),
 ]
 

@@ -1,6 +1,7 @@
-"""One definition of each learning hyperparameter's bound (issue 11): the config schema and
-the constructors raise from the same :mod:`quadrl.bounds` check, under their own names, so
-the two cannot disagree about what is valid."""
+"""One definition of each bound (issue 11) of the learning hyperparameters and of the env's
+reward weights, penalties and episode length: the config schema and the constructors raise
+from the same :mod:`quadrl.bounds` check, under their own names, so the two cannot disagree
+about what is valid."""
 
 from __future__ import annotations
 
@@ -10,7 +11,8 @@ from pathlib import Path
 import pytest
 
 from quadrl import bounds
-from quadrl.config import AlgoConfig, DwcConfig, SasConfig
+from quadrl.config import AlgoConfig, DwcConfig, EnvConfig, SasConfig
+from quadrl.envs import QuadrotorAttitudeEnv
 from quadrl.errors import ConfigError
 from quadrl.objectives import BatchReuseBuffer, DimensionWiseClipPPOLoss
 from quadrl.transforms import StabilityAugmentationTransform
@@ -47,7 +49,31 @@ CASES = [
         None,
         lambda v: StabilityAugmentationTransform("param_iii", residual_limit=v),
     ),
+] + [
+    # the env's reward weights, penalties and episode length (the constructor's arguments)
+    (
+        bad,
+        lambda v, k=name: EnvConfig(**{k: v}),
+        f"env.{name}",
+        None,
+        lambda v, k=name: QuadrotorAttitudeEnv(2, **{k: v}),
+    )
+    for name, bad in [
+        ("alpha", -1.0),
+        ("beta", float("nan")),
+        ("termination_penalty", -2.0),
+        ("init_rate_range_deg", -5.0),
+        ("action_rate_penalty", -0.1),
+        ("hover_penalty", float("inf")),
+        ("episode_length_s", 0.0),
+        ("episode_length_s", 5.01),  # between two 0.02 s steps: refused, not rounded
+    ]
 ]
+
+
+def test_an_episode_length_of_whole_steps_within_round_off_is_taken():
+    assert bounds.whole_steps(500 * 0.02, 0.02) == 500
+    assert QuadrotorAttitudeEnv(1, episode_length_s=0.06).max_steps == 3
 
 
 @pytest.mark.parametrize(("value", "config", "key", "_loss_arg", "build"), CASES)
