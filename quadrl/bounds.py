@@ -54,6 +54,37 @@ def whole_steps(length_s: Any, dt: float, name: str = "episode_length_s") -> int
     return max(1, round(steps))
 
 
+def count(value: Any, name: str) -> None:
+    """A batch size such as ``num_envs``: an int ``>= 1``."""
+    ok = isinstance(value, int) and not isinstance(value, bool) and value >= 1
+    require(ok, name, value, "an int >= 1")
+
+
+def angle_range(values: Any, limit_deg: float, name: str, shown: Any = None) -> None:
+    """Half-widths of a uniform angle draw (start or target), in degrees: each finite and in
+    ``[0, limit_deg]``. ``values``: a number or a flat sequence; ``shown``: what the message
+    prints (default ``values``)."""
+    vals = list(values) if isinstance(values, list | tuple) else [values]
+    ok = all(_finite(v) and 0 <= v <= limit_deg for v in vals)
+    expected = f"finite values in [0, {limit_deg:g}] deg (the angle limit)"
+    require(ok, name, values if shown is None else shown, expected)
+
+
+def angles(
+    values: Any, limit_deg: float, name: str, shown: Any = None, size: int | None = None
+) -> None:
+    """Attitudes (start or target), in degrees: each finite and inside the envelope,
+    ``|angle| <= limit_deg`` (the env terminates beyond it). ``values``: a flat sequence
+    (of ``size`` angles when given); ``shown``: what the message prints (default
+    ``values``)."""
+    vals = list(values)
+    ok = all(_finite(v) and abs(v) <= limit_deg for v in vals)
+    ok = ok and (size is None or len(vals) == size)
+    count = f"{size} " if size is not None and len(vals) != size else ""  # name the miscount
+    expected = f"{count}finite angles inside the +-{limit_deg:g} deg envelope"
+    require(ok, name, values if shown is None else shown, expected)
+
+
 def clip_epsilon(value: Any, name: str = "clip_epsilon") -> None:
     """PPO's clip range eps (Eqs. 6, 13): ``0 < eps < 1``."""
     require(_finite(value) and 0 < value < 1, name, value, "0 < clip_epsilon < 1")

@@ -443,37 +443,19 @@ class EnvConfig:
     )
 
     def __post_init__(self) -> None:
-        _require(
-            isinstance(self.num_envs, int) and self.num_envs >= 1,
-            "env.num_envs",
-            self.num_envs,
-            "an int >= 1",
-        )
+        _bound(bounds.count, self.num_envs, "env.num_envs")
         for k in ("alpha", "beta", "init_rate_range_deg", "action_rate_penalty", "hover_penalty"):
             _bound(bounds.nonnegative, getattr(self, k), f"env.{k}")
         _bound(bounds.whole_steps, self.episode_length_s, self.params.dt, "env.episode_length_s")
         limit = self.params.angle_limit_deg
-        _require(
-            _finite(self.init_attitude_range_deg) and 0 <= self.init_attitude_range_deg <= limit,
-            "env.init_attitude_range_deg",
-            self.init_attitude_range_deg,
-            f"in [0, angle_limit_deg={limit}]",
+        _bound(
+            bounds.angle_range, self.init_attitude_range_deg, limit, "env.init_attitude_range_deg"
         )
-        _require(
-            len(self.desired_attitude_deg) == 3
-            and all(_finite(x) and abs(x) < limit for x in self.desired_attitude_deg),
-            "env.desired_attitude_deg",
-            self.desired_attitude_deg,
-            f"three finite angles in degrees inside angle_limit_deg={limit}",
-        )
+        target = list(self.desired_attitude_deg)
+        _bound(bounds.angles, target, limit, "env.desired_attitude_deg", None, 3)
         if self.desired_attitude_range_deg is not None:
             d = self.desired_attitude_range_deg
-            _require(
-                _finite(d) and 0 <= d <= limit,
-                "env.desired_attitude_range_deg",
-                d,
-                f"null or in [0, angle_limit_deg={limit}]",
-            )
+            _bound(bounds.angle_range, d, limit, "env.desired_attitude_range_deg")
         if self.randomize_arm_length is not None:
             r = list(self.randomize_arm_length)
             _require(

@@ -132,8 +132,7 @@ class QuadrotorAttitudeEnv(EnvBase):
         seed: int | None = None,
         dtype: torch.dtype = torch.float32,
     ) -> None:
-        if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
-            raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
+        bounds.count(num_envs, "num_envs")
         super().__init__(device=device, batch_size=torch.Size([num_envs]))
         self.num_envs = num_envs
         self.params = params if params is not None else QuadrotorParams()
@@ -275,12 +274,9 @@ class QuadrotorAttitudeEnv(EnvBase):
     ) -> torch.Tensor:
         t = torch.as_tensor(value, dtype=self.state_dtype, device=self.device)
         t = t.expand(3) if t.ndim == 0 else t
-        if t.shape != (3,) or not bool(torch.isfinite(t).all()) or bool((t < 0).any()):
-            raise ValueError(f"{name} must be one or three finite values >= 0, got {value!r}")
-        if bool((t > limit_deg).any()):
-            raise ValueError(
-                f"{name} must not exceed the angle limit {limit_deg:g} deg, got {value!r}"
-            )
+        if t.shape != (3,):
+            raise ValueError(f"{name} must be one or three values, got {value!r}")
+        bounds.angle_range(t.tolist(), limit_deg, name, shown=value)
         return torch.deg2rad(t)
 
     def _angles_rad(self, name: str, value: AngleSpec, limit_deg: float) -> torch.Tensor:
@@ -292,12 +288,7 @@ class QuadrotorAttitudeEnv(EnvBase):
                 f"{name} must have shape (3,) or (num_envs={self.num_envs}, 3), "
                 f"got {tuple(t.shape)}"
             )
-        if not bool(torch.isfinite(t).all()):
-            raise ValueError(f"{name} must be finite, got {value!r}")
-        if bool((t.abs() > limit_deg).any()):
-            raise ValueError(
-                f"{name} must lie inside the +-{limit_deg:g} deg envelope, got {value!r}"
-            )
+        bounds.angles(t.flatten().tolist(), limit_deg, name, shown=value)
         return torch.deg2rad(t).clone()
 
     def _make_specs(self) -> None:

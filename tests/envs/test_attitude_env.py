@@ -297,11 +297,12 @@ def test_wrong_shape_action_raises(env4, shape):
 BAD_ARGS = [
     (
         {"initial_attitude_deg": (46.0, 0.0, 0.0)},
-        "initial_attitude_deg must lie inside the +-45 deg envelope, got (46.0, 0.0, 0.0)",
+        "initial_attitude_deg=(46.0, 0.0, 0.0) is invalid: "
+        "expected finite angles inside the +-45 deg envelope",
     ),
     (
         {"initial_attitude_deg": (0.0, -50.0, 0.0)},
-        "got (0.0, -50.0, 0.0)",
+        "initial_attitude_deg=(0.0, -50.0, 0.0) is invalid",
     ),
     (
         {"initial_attitude_deg": (0.0, 0.0)},
@@ -309,19 +310,20 @@ BAD_ARGS = [
     ),
     (
         {"initial_attitude_deg": (math.nan, 0.0, 0.0)},
-        "initial_attitude_deg must be finite",
+        "initial_attitude_deg=(nan, 0.0, 0.0) is invalid: expected finite angles",
     ),
     (
         {"init_attitude_range_deg": 50.0},
-        "init_attitude_range_deg must not exceed the angle limit 45 deg, got 50.0",
+        "init_attitude_range_deg=50.0 is invalid: expected finite values in [0, 45] deg",
     ),
     (
         {"init_attitude_range_deg": -1.0},
-        "init_attitude_range_deg must be one or three finite values >= 0, got -1.0",
+        "init_attitude_range_deg=-1.0 is invalid: expected finite values in [0, 45] deg",
     ),
     (
         {"desired_attitude_deg": (0.0, 0.0, 90.0)},
-        "desired_attitude_deg must lie inside the +-45 deg envelope",
+        "desired_attitude_deg=(0.0, 0.0, 90.0) is invalid: "
+        "expected finite angles inside the +-45 deg envelope",
     ),
     (
         {"randomize": {"arm_lenght": (0.2, 0.6)}},
@@ -367,7 +369,7 @@ def test_bad_constructor_arguments_raise(kwargs, match):
 @pytest.mark.parametrize("num_envs", [0, -1, 2.0, True])
 def test_bad_num_envs_raises(num_envs):
     with pytest.raises(
-        ValueError, match=re.escape(f"num_envs must be a positive int, got {num_envs!r}")
+        ValueError, match=re.escape(f"num_envs={num_envs!r} is invalid: expected an int >= 1")
     ):
         QuadrotorAttitudeEnv(num_envs)
 
