@@ -46,11 +46,11 @@ def _require(cond: bool, key: str, value: Any, expected: str) -> None:
         raise ConfigError(f"{key}={value!r} is invalid: expected {expected}")
 
 
-def _bound(check: Any, *args: Any) -> None:
+def _bound(check: Any, *args: Any, **kwargs: Any) -> None:
     """A :mod:`quadrl.bounds` check (the one definition, shared with the constructors),
     reported as :class:`ConfigError` under the config key passed in ``args``."""
     try:
-        check(*args)
+        check(*args, **kwargs)
     except ValueError as err:
         raise ConfigError(str(err)) from None
 
@@ -452,7 +452,7 @@ class EnvConfig:
             bounds.angle_range, self.init_attitude_range_deg, limit, "env.init_attitude_range_deg"
         )
         target = list(self.desired_attitude_deg)
-        _bound(bounds.angles, target, limit, "env.desired_attitude_deg", None, 3)
+        _bound(bounds.angles, target, limit, "env.desired_attitude_deg", size=3)
         if self.desired_attitude_range_deg is not None:
             d = self.desired_attitude_range_deg
             _bound(bounds.angle_range, d, limit, "env.desired_attitude_range_deg")

@@ -23,22 +23,24 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
     ap.add_argument(
-        "--frames", type=int, default=9_830_400, help="training frames of the robust variants"
+        "--frames", type=int, help="frames of the robust variants (default: regime=robust's)"
     )
-    ap.add_argument("--nominal-frames", type=int, default=3_276_800, help="frames of ppo-nominal")
+    ap.add_argument(
+        "--nominal-frames", type=int, help="frames of ppo-nominal (default: the config default)"
+    )
     ap.add_argument("--phase", choices=("all", "train", "eval", "report"), default="all")
     ap.add_argument("--quick", action="store_true", help="smoke test: tiny budgets")
     args = ap.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
     for k in ("frames", "nominal_frames"):
-        if getattr(args, k) < 1:
+        if getattr(args, k) is not None and getattr(args, k) < 1:
             ap.error(f"--{k.replace('_', '-')} must be >= 1, got {getattr(args, k)}")
     spec = RobustSpec(
         out=args.out,
         seeds=args.seeds,
         variants=args.variants,
         default_frames=args.frames,
-        frames={"ppo-nominal": args.nominal_frames},
+        frames={} if args.nominal_frames is None else {"ppo-nominal": args.nominal_frames},
         quick=args.quick,
     )
     if args.quick:

@@ -438,7 +438,7 @@ class QuadrotorAttitudeEnv(EnvBase):
     @property
     def plain(self) -> bool:
         """True when the step is the paper's model: no non-ideal model, observed action,
-        privileged input or action-rate penalty, so every model hook is skipped."""
+        privileged input, action-rate or hover penalty, so every model hook is skipped."""
         return self._plain
 
     # ------------------------------------------------------------------ state
@@ -609,11 +609,12 @@ class QuadrotorAttitudeEnv(EnvBase):
         p = self.params
         if self._transition is None:
             self._transition = compiled_transition() if self.compile_step else transition
+        desired = tensordict.get(keys.DESIRED_ATTITUDE)
         attitude, rates, error, reward, step_count, terminated, truncated, obs = self._transition(
             tensordict.get(keys.ATTITUDE),
             tensordict.get(keys.RATES),
             throttle,
-            tensordict.get(keys.DESIRED_ATTITUDE),
+            desired,
             tensordict.get(keys.STEP_COUNT),
             self.coefficients,
             external,
@@ -627,7 +628,6 @@ class QuadrotorAttitudeEnv(EnvBase):
             angle_limit=p.angle_limit,
             max_steps=self.max_steps,
         )
-        desired = tensordict.get(keys.DESIRED_ATTITUDE)
         if self.action_rate_penalty > 0:
             change = (command - tensordict.get(keys.COMMANDED_ACTION)).abs().sum(-1, keepdim=True)
             reward.sub_(change, alpha=self.action_rate_penalty)

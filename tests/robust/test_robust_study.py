@@ -12,6 +12,7 @@ import pytest
 
 from quadrl.apps.robust.report import fmt, goals
 from quadrl.apps.robust.spec import RobustSpec, scenarios
+from quadrl.apps.robust.study import train_command
 from quadrl.evaluation.scenarios import expand
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -65,3 +66,11 @@ def test_quick_study_end_to_end(tmp_path):
     data = json.loads((out / "study.json").read_text())
     assert {"ppo-nominal", "ppo-robust", "ppo_dwc_pd-robust", "pid", "pd-param_iii"} <= set(data)
     assert (out / "figures" / "map_tau.png").is_file()
+
+
+def test_a_variant_trains_for_its_configs_budget_unless_the_study_sets_one(tmp_path):
+    spec = RobustSpec(out=tmp_path, frames={"ppo-nominal": 4096})
+    robust = train_command(spec, "ppo-robust", 0, tmp_path / "r")
+    assert "regime=robust" in robust  # whose collector.total_frames is the budget
+    assert not [a for a in robust if a.startswith("collector.total_frames=")]
+    assert "collector.total_frames=4096" in train_command(spec, "ppo-nominal", 0, tmp_path / "n")

@@ -38,7 +38,9 @@ class RobustSpec:
         out: report dir (``reports/robust``).
         seeds: training seeds of every variant.
         frames: training frames per run, by variant (default: ``default_frames``).
-        default_frames: frames of a variant without an entry in ``frames``.
+        default_frames: frames of a variant without an entry in ``frames``; None (the
+            default) trains each variant for its config's ``collector.total_frames``
+            (``regime=robust``: 9.8 M; the defaults: 3.3 M).
         variants: study labels to train (keys of :data:`VARIANTS`).
         quick: smoke-test sizes (tiny budgets, short scenarios).
         extra: overrides appended to every training command.
@@ -47,12 +49,12 @@ class RobustSpec:
     out: Path
     seeds: list[int] = field(default_factory=lambda: [0, 1, 2, 3, 4])
     frames: dict[str, int] = field(default_factory=dict)
-    default_frames: int = 9_830_400
+    default_frames: int | None = None
     variants: list[str] = field(default_factory=lambda: list(VARIANTS))
     quick: bool = False
     extra: list[str] = field(default_factory=list)
 
-    def frames_of(self, variant: str) -> int:
+    def frames_of(self, variant: str) -> int | None:
         return self.frames.get(variant, self.default_frames)
 
     @property

@@ -37,17 +37,18 @@ class Run:
 
 def train_command(spec: RobustSpec, variant: str, seed: int, run_dir: Path) -> list[str]:
     """The ``scripts/train.py`` command of one run."""
+    frames = spec.frames_of(variant)
     return [
         sys.executable,
         str(ROOT / "scripts" / "train.py"),
         *VARIANTS[variant],
         f"seed={seed}",
-        f"collector.total_frames={spec.frames_of(variant)}",
         "logger=csv",
         "progress=false",
         "eval.enabled=false",
         "torch_threads=1",
         f"hydra.run.dir={run_dir}",
+        *([] if frames is None else [f"collector.total_frames={frames}"]),
         *spec.extra,
     ]
 
@@ -65,12 +66,13 @@ def train_phase(spec: RobustSpec) -> list[Run]:
             run_dir.mkdir(parents=True, exist_ok=True)
             cmd = train_command(spec, variant, seed, run_dir)
             load0, t0 = os.getloadavg()[0], time.perf_counter()
-            log.info("training %s seed %d (%d frames)", variant, seed, spec.frames_of(variant))
+            budget = spec.frames_of(variant) or "the config's"
+            log.info("training %s seed %d (%s frames)", variant, seed, budget)
             with (run_dir / "stdout.log").open("w") as f:
                 res = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT, cwd=ROOT)
             info = {
                 "wall_s": time.perf_counter() - t0,
-                "frames": spec.frames_of(variant),
+                "frames": _frames_trained(run_dir),
                 "load_start": load0,
                 "load_end": os.getloadavg()[0],
                 "returncode": res.returncode,
@@ -83,6 +85,12 @@ def train_phase(spec: RobustSpec) -> list[Run]:
                 log.error("%s seed %d failed (see %s)", variant, seed, run_dir / "stdout.log")
             runs.append(Run(variant, seed, run_dir, ok, info))
     return runs
+
+
+def _frames_trained(run_dir: Path) -> int | None:
+    """Frames the run trained, from its ``train_summary.json`` (None if it wrote none)."""
+    summary = RunDir(run_dir).train_summary
+    return json.loads(summary.read_text()).get("frames") if summary.is_file() else None
 
 
 def discover(spec: RobustSpec) -> list[Run]:
