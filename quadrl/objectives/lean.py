@@ -21,8 +21,8 @@ import contextlib
 from typing import Any
 
 import torch
-from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModule
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictModule, dispatch
 from torch import Tensor, nn
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.ppo import PPOLoss, _clip_value_loss
@@ -179,4 +179,80 @@ class LeanPathMixin:
 
 class LeanClipPPOLoss(LeanPathMixin, ClipPPOLoss):
     """TorchRL's ``ClipPPOLoss`` (joint-ratio PPO, Eq. 7) on the lean path: same outputs,
-    same gradients, a fraction of the per-call cost (see the module docstring)."""
+    same gradients, a fraction of the per-call cost (see the module docstring).
+
+    On the lean path (a :func:`quadrl.models.build_actor` actor, a plain critic, the
+    advantage in the minibatch, one scalar entropy coefficient) :meth:`forward` is
+    ``ClipPPOLoss.forward`` op for op on the tensors, through the same hooks
+    (``_maybe_normalize_advantage``, ``_log_weight``, ``_get_entropy``, ``loss_critic``,
+    ``_reduce_loss``), without its per-call TensorDict work: the shallow clone of the
+    minibatch, an output TensorDict grown key by key and reduced by ``named_apply``, the
+    broadcast guard's shape arithmetic (kept as a shape comparison), and a second ``exp``
+    of the same log-ratio for the ratio statistics. Same keys in the same order, same
+    values bit for bit (``tests/objectives/test_lean_path.py``).
+    """
+
+    @dispatch
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        if not self._lean_forward_ok(tensordict):
+            return super().forward(tensordict)
+        return self._lean_forward(tensordict)
+
+    def _lean_forward_ok(self, tensordict: TensorDictBase) -> bool:
+        return (
+            self._lean_head() is not None
+            and self._lean_value_net() is not None
+            and self._has_critic
+            and self._entropy_coeff_map is None
+            and tensordict.get(self.tensor_keys.advantage, None) is not None
+        )
+
+    def _lean_forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        advantage = tensordict.get(self.tensor_keys.advantage)
+        advantage = self._maybe_normalize_advantage(advantage, tensordict, update_norm=False)
+        log_weight, dist, kl_approx, log_is_weight = self._log_weight(
+            tensordict, adv_shape=advantage.shape[:-1]
+        )
+        if log_is_weight is not None or advantage.shape != log_weight.shape:
+            raise RuntimeError(  # _lean_head excludes both (delayed actor, ratio cap)
+                "lean PPO forward: unexpected importance weight or advantage shape "
+                f"{tuple(advantage.shape)} against log-weight {tuple(log_weight.shape)}"
+            )
+        with torch.no_grad():  # ESS, for logging (TorchRL's formula)
+            lw = log_weight.squeeze(-1)
+            ess = (2 * lw.logsumexp(0) - (2 * lw).logsumexp(0)).exp()
+            batch = log_weight.shape[0]
+        ratio = log_weight.exp()
+        gain1 = ratio * advantage
+        log_weight_clip = log_weight.clamp(*self._clip_bounds)
+        clip_fraction = (log_weight_clip != log_weight).to(log_weight.dtype).mean()
+        gain2 = log_weight_clip.exp() * advantage
+        gain = torch.stack([gain1, gain2], -1).min(dim=-1).values
+        out: dict[Any, Any] = {
+            "loss_objective": -gain,
+            "clip_fraction": clip_fraction,
+            "kl_approx": kl_approx.detach().mean(),
+        }
+        if self.entropy_bonus:
+            entropy = self._get_entropy(dist, adv_shape=advantage.shape[:-1])
+            out["entropy"] = entropy.detach().mean()
+            out["loss_entropy"] = self._weighted_loss_entropy(entropy)
+        loss_critic, value_clip_fraction, explained_variance = self.loss_critic(tensordict)
+        out["loss_critic"] = loss_critic
+        if value_clip_fraction is not None:
+            out["value_clip_fraction"] = value_clip_fraction
+        if explained_variance is not None:
+            out["explained_variance"] = explained_variance
+        out["ESS"] = ess / batch
+        with torch.no_grad():
+            ratio = ratio.detach()
+            out["max_ratio"] = ratio.max()
+            out["mean_ratio"] = ratio.mean()
+        for name in ("loss_objective", "loss_entropy", "loss_critic"):
+            if name in out:
+                out[name] = self._reduce_loss(out[name], tensordict).squeeze(-1)
+        td_out = TensorDict._new_unsafe(out, batch_size=torch.Size([]))
+        self._clear_weakrefs(  # a no-op unless torch.compile traces this (compile: true)
+            tensordict, td_out, "actor_network_params", "critic_network_params"
+        )
+        return td_out

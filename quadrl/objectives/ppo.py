@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import torch
 from tensordict import TensorDictBase
@@ -50,7 +50,7 @@ class ClipPPOLossWithDiagnostics(LeanClipPPOLoss):
 
     @dispatch
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        out = super().forward(tensordict)
+        out = cast(TensorDictBase, super().forward(tensordict))  # dispatch hides the type
         adv, log_w = self._diag_advantage, self._diag_log_weight
         self._diag_advantage = self._diag_log_weight = None
         if adv is not None and log_w is not None:

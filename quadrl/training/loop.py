@@ -36,6 +36,7 @@ from quadrl.training.episodes import EpisodeWindow
 from quadrl.training.factory import Learner, build_learner, make_reuse_buffer
 from quadrl.training.guard import check_finite
 from quadrl.training.logger import RunLogger, route_torchrl_logging, truncate_csv
+from quadrl.training.packed import PackedLayout
 from quadrl.training.schedule import LinearDecay
 from quadrl.training.state import TrainState
 from quadrl.training.threads import AUTO, apply_threads
@@ -307,15 +308,19 @@ def minibatches(
     if reuse is not None:
         sampler = ReuseSampler(data, frames // algo.num_minibatches)
         return sampler.sample, sampler.minibatch_size
+    # the keys packed into one (M, K) tensor per dtype: a minibatch is then one
+    # index_select per dtype instead of one advanced-indexing call per key (same rows)
+    layout = PackedLayout.of(data)
     replay.empty()
-    replay.extend(data)
+    replay.extend(layout.pack(data))
     # the buffer's own storage and sampler, without the ReplayBuffer.sample wrapper (locks,
     # transforms, prefetch): the same indices from the same RNG, a third of the per-call cost
     storage, rb_sampler, size = replay.storage, replay.sampler, replay.batch_size
+    stored = storage.get(slice(None))  # a view of the storage's buffer, not a copy
 
     def sample() -> TensorDictBase:
         index, _info = rb_sampler.sample(storage, size)
-        return storage.get(index)
+        return layout.gather(stored, index)
 
     return sample, size
 

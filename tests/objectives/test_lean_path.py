@@ -69,7 +69,7 @@ def test_lean_loss_equals_torchrl_path_exactly(kind, options):
     stock, stock_grads = _losses_and_grads(loss_module, td, lean=False)
     lean, lean_grads = _losses_and_grads(loss_module, td, lean=True)
     assert 0.05 < float(lean["clip_fraction"]) < 0.95  # the clipped branches are exercised
-    assert set(stock.keys()) == set(lean.keys())
+    assert list(stock.keys()) == list(lean.keys())  # same keys, same order (the log's columns)
     for k in stock.keys():  # noqa: SIM118 (iterating a TensorDict walks its batch dim)
         assert torch.equal(stock[k], lean[k]), k
     for g_stock, g_lean in zip(stock_grads, lean_grads, strict=True):
@@ -78,6 +78,45 @@ def test_lean_loss_equals_torchrl_path_exactly(kind, options):
         ref = ClipPPOLoss(actor, critic, **common, **options)(td.clone())
         for k in ref.keys():  # noqa: SIM118
             assert torch.equal(ref[k], lean[k]), k
+
+
+@pytest.mark.parametrize("entropy_coeff", [0.01, 0.0])
+def test_lean_forward_is_taken_and_matches_torchrl_forward(monkeypatch, entropy_coeff):
+    """ClipPPOLossWithDiagnostics (the training loss) runs its own lean forward, and every
+    output, the binding-clip fraction included, is what TorchRL's forward gives."""
+    from quadrl.objectives.ppo import ClipPPOLossWithDiagnostics
+
+    torch.manual_seed(0)
+    actor, critic = build_actor(SPEC), build_critic()
+    td = _batch(actor)
+    loss_module = ClipPPOLossWithDiagnostics(
+        actor,
+        critic,
+        clip_epsilon=0.2,
+        entropy_bonus=entropy_coeff > 0,
+        entropy_coeff=entropy_coeff,
+        critic_coeff=0.5,
+        loss_critic_type="l2",
+        normalize_advantage=True,
+    )
+    calls = []
+    lean_forward = type(loss_module)._lean_forward
+    monkeypatch.setattr(
+        type(loss_module),
+        "_lean_forward",
+        lambda self, t: calls.append(1) or lean_forward(self, t),
+    )
+    lean, lean_grads = _losses_and_grads(loss_module, td, lean=True)
+    assert calls == [1]
+    stock, stock_grads = _losses_and_grads(loss_module, td, lean=False)
+    assert calls == [1]  # lean=False: TorchRL's forward
+    assert list(stock.keys()) == list(lean.keys())
+    assert ("loss_entropy" in lean.keys()) == (entropy_coeff > 0)  # noqa: SIM118
+    assert 0.0 < float(lean["zero_grad_fraction_joint"]) < float(lean["clip_fraction"])
+    for k in stock.keys():  # noqa: SIM118
+        assert torch.equal(stock[k], lean[k]), k
+    for g_stock, g_lean in zip(stock_grads, lean_grads, strict=True):
+        assert torch.equal(g_stock, g_lean)
 
 
 def test_lean_path_falls_back_for_other_networks():
