@@ -88,7 +88,10 @@ class GaussianHead(nn.Module):
         self.log_std = nn.Parameter(torch.full((act_dim,), math.log(init_std)))
 
     def forward(self, obs: Tensor) -> tuple[Tensor, Tensor]:
-        out = torch.cat([net(obs) for net in self.nets], dim=-1)
+        if len(self.nets) == 1:  # the shared head: no cat, which would copy its output
+            out = self.nets[0](obs)
+        else:
+            out = torch.cat([net(obs) for net in self.nets], dim=-1)
         loc = self.center + self.half_width * out
         scale = (self.half_width * self.log_std.exp()).expand_as(loc)
         return loc, scale
