@@ -15,16 +15,17 @@ from torch import Tensor
 from quadrl.dynamics.params import ParamValue, QuadrotorParams
 
 
-def _as(value: ParamValue, device: torch.device | str, dtype: torch.dtype) -> ParamValue:
-    if isinstance(value, torch.Tensor):
-        return value.to(device=device, dtype=dtype)
-    # a Python float would enter float32 kernels in double precision: round it like a tensor
-    return float(torch.tensor(float(value), dtype=dtype))
+def _as(value: ParamValue, device: torch.device | str, dtype: torch.dtype) -> Tensor:
+    # A scalar becomes a 0-dim tensor of ``dtype``: the kernels treat it as a CPU scalar
+    # exactly as they treat a Python float (rounded to ``dtype`` first, so the products are
+    # bit for bit the same), but without wrapping a new scalar tensor on every op, which
+    # costs about as much as the op itself at 1024 envs.
+    return torch.as_tensor(value, dtype=torch.float64).to(device=device, dtype=dtype)
 
 
 @dataclass(frozen=True)
 class DynamicsCoefficients:
-    """The parameters of Eq. (3) folded into per-axis gains (floats or ``(N,)`` tensors).
+    """The parameters of Eq. (3) folded into per-axis gains (0-dim or ``(N,)`` tensors).
 
     ``acc_phi = roll_gain (a4 - a2) - gyro_x q s_d - drag_x p + cross_x q r`` and so on,
     with ``s_d = sqrt(a1) - sqrt(a2) + sqrt(a3) - sqrt(a4)`` (so ``Omega_d = Omega_m s_d``).

@@ -94,6 +94,14 @@ class QuadrotorAttitudeEnv(EnvBase):
             start each env's step count uniformly in ``[0, max_steps)``, so that the first
             episodes truncate at spread-out steps and later episode ends stay spread
             (partial resets start at 0 as usual).
+        diagnostics: write ``"arm_length"`` (the episode's arm length, constant between
+            resets) and ``"applied_action"`` (the throttle applied over the step) into
+            every step and reset (the default). ``False`` leaves both out of the output and
+            the observation spec: TorchRL then neither copies, stacks nor merges them at
+            partial resets, which the training collector does at every step and nothing
+            in training reads (:func:`quadrl.training.factory.build_learner` turns them off;
+            evaluation, export and the Gymnasium envs keep them). Every other entry is the
+            same bit for bit.
         compile_step: run the step's arithmetic (integration, Eq. 18 reward, termination,
             truncation and, for the paper's model, the observation; :func:`transition`)
             through ``torch.compile``, compiled at the first step (tens of seconds on a
@@ -128,6 +136,7 @@ class QuadrotorAttitudeEnv(EnvBase):
         hover_penalty: float = 0.0,
         validate_actions: bool = True,
         stagger_start: bool = False,
+        diagnostics: bool = True,
         compile_step: bool = False,
         seed: int | None = None,
         dtype: torch.dtype = torch.float32,
@@ -146,6 +155,9 @@ class QuadrotorAttitudeEnv(EnvBase):
         self.alpha, self.beta = float(alpha), float(beta)
         self.validate_actions = validate_actions
         self.stagger_start = bool(stagger_start)
+        if not isinstance(diagnostics, bool):
+            raise TypeError(f"diagnostics must be a bool, got {diagnostics!r}")
+        self.diagnostics = diagnostics
         if not isinstance(compile_step, bool):
             raise TypeError(f"compile_step must be a bool, got {compile_step!r}")
         self.compile_step = compile_step
@@ -301,13 +313,16 @@ class QuadrotorAttitudeEnv(EnvBase):
                 keys.RATES: Bounded(-rl, rl, (n, 3), device=dev, dtype=dt),
                 keys.DESIRED_ATTITUDE: Unbounded((n, 3), device=dev, dtype=dt),
                 keys.STEP_COUNT: Unbounded((n, 1), device=dev, dtype=torch.int64),
-                keys.APPLIED_ACTION: Bounded(0.0, 1.0, (n, 4), device=dev, dtype=dt),
-                keys.ARM_LENGTH: Unbounded((n, 1), device=dev, dtype=dt),
                 **self.models.specs(),
             },
             shape=(n,),
             device=dev,
         )
+        if self.diagnostics:
+            self.observation_spec[keys.APPLIED_ACTION] = Bounded(
+                0.0, 1.0, (n, 4), device=dev, dtype=dt
+            )
+            self.observation_spec[keys.ARM_LENGTH] = Unbounded((n, 1), device=dev, dtype=dt)
         if self.observe_action:
             self.observation_spec[keys.OBSERVATION] = Unbounded((n, 10), device=dev, dtype=dt)
         if self.privileged:
@@ -332,7 +347,7 @@ class QuadrotorAttitudeEnv(EnvBase):
 
     def _uniform(self, half_range: torch.Tensor | float, shape: tuple[int, ...]) -> torch.Tensor:
         u = torch.rand(shape, generator=self._generator, device=self.device, dtype=self.state_dtype)
-        return (2.0 * u - 1.0) * half_range
+        return u.mul_(2.0).sub_(1.0).mul_(half_range)  # (2 u - 1) range, in place
 
     def _reset(self, tensordict: TensorDictBase | None, **kwargs) -> TensorDictBase:
         n = self.num_envs
@@ -350,44 +365,41 @@ class QuadrotorAttitudeEnv(EnvBase):
             desired = self._uniform(self.desired_attitude_range, (n, 3))
         else:
             desired = self.desired_attitude.clone()
-        zeros = torch.zeros(n, 1, dtype=torch.int64, device=self.device)
-        step_count = zeros
+        dev = self.device
         if self.stagger_start and mask is None:
             step_count = torch.randint(
-                0, self.max_steps, (n, 1), generator=self._generator, device=self.device
+                0, self.max_steps, (n, 1), generator=self._generator, device=dev
             )
-        state = self.models.reset_state(self.total_lift / 4.0, self._generator)
-        return TensorDict(
-            {
-                **state,
-                **self._observe(attitude, rates, desired, state),
-                keys.STEP_COUNT: step_count,
-                keys.APPLIED_ACTION: torch.zeros(n, 4, dtype=self.state_dtype, device=self.device),
-                "done": zeros.bool(),
-                "terminated": zeros.bool(),
-                "truncated": zeros.bool(),
-            },
-            batch_size=self.batch_size,
-            device=self.device,
-        )
+        else:
+            step_count = torch.zeros(n, 1, dtype=torch.int64, device=dev)
+        out = self.models.reset_state(self.total_lift / 4.0, self._generator)
+        self._observe(out, attitude, rates, desired)
+        out[keys.STEP_COUNT] = step_count
+        if self.diagnostics:
+            out[keys.APPLIED_ACTION] = torch.zeros(n, 4, dtype=self.state_dtype, device=dev)
+        for key in ("done", "terminated", "truncated"):
+            out[key] = torch.zeros(n, 1, dtype=torch.bool, device=dev)
+        # every entry was built here with the env's batch size and device: no validation
+        return TensorDict._new_unsafe(out, batch_size=self.batch_size, device=dev)
 
     def _observe(
         self,
+        out: dict[str, torch.Tensor],
         attitude: torch.Tensor,
         rates: torch.Tensor,
         desired: torch.Tensor,
-        state: dict[str, torch.Tensor],
-    ) -> dict[str, torch.Tensor]:
-        """The reset's observation entries (``state``: the models' fresh state)."""
-        hover = (self.total_lift / 4.0).unsqueeze(-1).expand(self.num_envs, 4)
-        out = self._sense(attitude, rates, desired, state, hover)
-        return {
-            **out,
-            keys.ATTITUDE: attitude,
-            keys.RATES: rates,
-            keys.DESIRED_ATTITUDE: desired,
-            keys.ARM_LENGTH: self.arm_length.unsqueeze(-1),
-        }
+    ) -> None:
+        """Write the reset's observation entries into ``out``, which holds the models'
+        fresh state."""
+        hover = None
+        if self.observe_action:  # the observed command of a fresh episode: hover
+            hover = (self.total_lift / 4.0).unsqueeze(-1).expand(self.num_envs, 4)
+        out.update(self._sense(attitude, rates, desired, out, hover))
+        out[keys.ATTITUDE] = attitude
+        out[keys.RATES] = rates
+        out[keys.DESIRED_ATTITUDE] = desired
+        if self.diagnostics:
+            out[keys.ARM_LENGTH] = self.arm_length.unsqueeze(-1)
 
     def fuse_sas(self, transform) -> None:
         """Apply a :class:`~quadrl.transforms.StabilityAugmentationTransform`'s law inside
@@ -506,11 +518,11 @@ class QuadrotorAttitudeEnv(EnvBase):
         rates: torch.Tensor,
         desired: torch.Tensor,
         state: Mapping[str, torch.Tensor],
-        command: torch.Tensor,
+        command: torch.Tensor | None,
     ) -> dict[str, torch.Tensor]:
         """Observation (and measured state, privileged vector) of the true state, with the
         sensor models of ``state`` (a tensordict or dict holding their keys) and the
-        commanded throttle ``command`` ``(N, 4)``."""
+        commanded throttle ``command`` ``(N, 4)`` (read only with ``observe_action``)."""
         out: dict[str, torch.Tensor] = {}
         if self.models.sensed:
             m_att, m_rates = self.models.measure(attitude, rates, state, self._generator)
@@ -519,6 +531,7 @@ class QuadrotorAttitudeEnv(EnvBase):
             m_att, m_rates = attitude, rates
         obs = torch.cat((m_att - desired, m_rates), dim=-1).mul_(self._obs_scale)
         if self.observe_action:
+            assert command is not None
             obs = torch.cat((obs, 2.0 * command - 1.0), dim=-1)
         out[keys.OBSERVATION] = obs
         if self.privileged:
@@ -585,11 +598,16 @@ class QuadrotorAttitudeEnv(EnvBase):
             error = attitude - tensordict.get(keys.DESIRED_ATTITUDE)
             lift = self.total_lift if self._sas_lift is None else self._sas_lift
             action = sas_throttle(error, rates, action, self._sas_gains, lift)
+            return self.advance(tensordict, action, saturated=True)
         return self.advance(tensordict, action)
 
-    def advance(self, tensordict: TensorDictBase, action: torch.Tensor) -> TensorDictBase:
+    def advance(
+        self, tensordict: TensorDictBase, action: torch.Tensor, saturated: bool = False
+    ) -> TensorDictBase:
         """One control step from the state in ``tensordict`` under the throttle ``action``
-        ``(N, 4)``: the output of :meth:`_step` (checked, saturated, integrated, rewarded)."""
+        ``(N, 4)``: the output of :meth:`_step` (checked, saturated, integrated, rewarded).
+        ``saturated``: ``action`` is already clipped to [0, 1] (the fused SAS law clips it,
+        Eq. 14), so the saturation is skipped (clipping twice gives the same numbers)."""
         if self.validate_actions:
             if action.shape != (self.num_envs, 4) or not action.is_floating_point():
                 self._check_action(action)
@@ -599,7 +617,7 @@ class QuadrotorAttitudeEnv(EnvBase):
                     self._check_action(action)  # the slow path names the bad envs
             else:  # no host sync per step on CUDA: flagged here, raised by check_actions()
                 self._nonfinite = ~finite if self._nonfinite is None else self._nonfinite | ~finite
-        command = action.clamp(0.0, 1.0)  # actuator saturation
+        command = action if saturated else action.clamp(0.0, 1.0)  # actuator saturation
         throttle, model_state = command, dict[Any, Any]()
         if self.models.actuated:
             throttle, model_state = self.models.actuate(tensordict, command)
@@ -639,31 +657,27 @@ class QuadrotorAttitudeEnv(EnvBase):
         if self.device.type != "cpu" or bool(terminated.any()):
             reward = reward - terminated * self._penalty(step_count)
         if obs is not None:  # the paper's model: the observation came with the transition
-            sensed: dict[Any, Any] = {keys.OBSERVATION: obs}
+            out: dict[Any, Any] = {keys.OBSERVATION: obs}
         else:
             for key in (keys.DISTURBANCE_TORQUE, keys.SENSOR_BIAS):  # constant per episode
                 value = tensordict.get(key, None)
                 if value is not None:
                     model_state[key] = value
-            sensed = dict(self._sense(attitude, rates, desired, model_state, command))
-        return TensorDict._new_unsafe(
-            {
-                **sensed,
-                **model_state,
-                keys.ATTITUDE: attitude,
-                keys.RATES: rates,
-                keys.DESIRED_ATTITUDE: desired,
-                keys.ARM_LENGTH: tensordict.get(keys.ARM_LENGTH),  # changes only at reset
-                keys.STEP_COUNT: step_count,
-                keys.APPLIED_ACTION: throttle,
-                "reward": reward,
-                "done": terminated | truncated,
-                "terminated": terminated,
-                "truncated": truncated,
-            },
-            batch_size=self.batch_size,
-            device=self.device,
-        )
+            out = self._sense(attitude, rates, desired, model_state, command)
+        out.update(model_state)
+        out[keys.ATTITUDE] = attitude
+        out[keys.RATES] = rates
+        out[keys.DESIRED_ATTITUDE] = desired
+        if self.diagnostics:
+            out[keys.ARM_LENGTH] = tensordict.get(keys.ARM_LENGTH)  # changes only at reset
+        out[keys.STEP_COUNT] = step_count
+        if self.diagnostics:
+            out[keys.APPLIED_ACTION] = throttle
+        out["reward"] = reward
+        out["done"] = terminated | truncated
+        out["terminated"] = terminated
+        out["truncated"] = truncated
+        return TensorDict._new_unsafe(out, batch_size=self.batch_size, device=self.device)
 
     def _penalty(self, step_count: torch.Tensor) -> torch.Tensor | float:
         if self.termination_penalty is not None:

@@ -1,0 +1,337 @@
+"""The env's step and reset against the pre-issue-8 implementation, bit for bit.
+
+:class:`ReferenceEnv` keeps, verbatim, the reset, the step and the dynamics (Eq. 3 with
+Python-float coefficients, Eq. 4, Eq. 18) as they were before the per-step cost was cut
+(quadrl ``22144df``). Collected batches of the current env and of the reference, same seed,
+same actions, must be equal in every bit of every entry (``-0.0`` against ``0.0``
+included), through partial resets, staggered starts, randomised airframes, the fused SAS
+law and the non-ideal models. With ``diagnostics=False`` the batch lacks exactly
+``"arm_length"`` and ``"applied_action"`` and every other entry is the same.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.collectors import Collector
+from torchrl.envs import RewardSum, TransformedEnv
+
+from quadrl import keys
+from quadrl.dynamics import DynamicsCoefficients
+from quadrl.envs import QuadrotorAttitudeEnv
+from quadrl.transforms import StabilityAugmentationTransform
+
+DIAGNOSTIC = (keys.ARM_LENGTH, keys.APPLIED_ACTION)
+
+
+# ---------------------------------------------------------------- the reference (22144df)
+def _angular_acceleration(rates, throttle, c, external=None):
+    p, q, r = rates.unbind(-1)
+    a1, a2, a3, a4 = throttle.unbind(-1)
+    s1, s2, s3, s4 = throttle.sqrt().unbind(-1)
+    s_d = s1 - s2 + s3 - s4
+    acc_p = c.roll_gain * (a4 - a2) - c.gyro_x * q * s_d - c.drag_x * p + c.cross_x * q * r
+    acc_q = c.pitch_gain * (a3 - a1) + c.gyro_y * p * s_d - c.drag_y * q + c.cross_y * p * r
+    acc_r = c.yaw_gain * (a1 - a2 + a3 - a4) - c.drag_z * r + c.cross_z * p * q
+    acc = torch.stack((acc_p, acc_q, acc_r), dim=-1)
+    return acc if external is None else acc + external
+
+
+def _integrate(attitude, rates, throttle, c, dt, rate_limit, integrator, substeps, external):
+    h = dt / substeps
+    for _ in range(substeps):
+        if integrator == "euler":
+            acc = _angular_acceleration(rates, throttle, c, external)
+            attitude = attitude + h * rates
+            rates = rates + h * acc
+        else:
+            k1a, k1r = rates, _angular_acceleration(rates, throttle, c, external)
+            r2 = (rates + 0.5 * h * k1r).clamp(-rate_limit, rate_limit)
+            k2r = _angular_acceleration(r2, throttle, c, external)
+            r3 = (rates + 0.5 * h * k2r).clamp(-rate_limit, rate_limit)
+            k3r = _angular_acceleration(r3, throttle, c, external)
+            r4 = (rates + h * k3r).clamp(-rate_limit, rate_limit)
+            k4r = _angular_acceleration(r4, throttle, c, external)
+            attitude = attitude + (h / 6.0) * (k1a + 2.0 * r2 + 2.0 * r3 + r4)
+            rates = rates + (h / 6.0) * (k1r + 2.0 * k2r + 2.0 * k3r + k4r)
+        rates = rates.clamp(-rate_limit, rate_limit)
+    return attitude, rates
+
+
+def _transition(attitude, rates, throttle, desired, step_count, c, external, obs_scale, **kw):
+    attitude, rates = _integrate(
+        attitude, rates, throttle, c, kw["dt"], kw["rate_limit"], kw["integrator"],
+        kw["substeps"], external,
+    )  # fmt: skip
+    error = attitude - desired
+    reward = rates.square().sum(-1, keepdim=True).mul_(-kw["beta"])
+    reward.sub_(error.norm(dim=-1, keepdim=True), alpha=kw["alpha"])
+    step_count = step_count + 1
+    terminated = attitude.abs().amax(-1, keepdim=True) > kw["angle_limit"]
+    truncated = step_count >= kw["max_steps"]
+    obs = None
+    if obs_scale is not None:
+        obs = torch.cat((error, rates), dim=-1).mul_(obs_scale)
+    return attitude, rates, error, reward, step_count, terminated, truncated, obs
+
+
+class ReferenceEnv(QuadrotorAttitudeEnv):
+    """The env with the reset, step and dynamics of quadrl ``22144df``."""
+
+    def _refresh_coefficients(self) -> None:
+        super()._refresh_coefficients()
+        c = self.coefficients  # then: Python floats for the scalar coefficients
+        self.coefficients = DynamicsCoefficients(
+            **{
+                k: float(v) if isinstance(v, torch.Tensor) and v.ndim == 0 else v
+                for k, v in vars(c).items()
+            }
+        )
+
+    def _uniform(self, half_range, shape):
+        u = torch.rand(shape, generator=self._generator, device=self.device, dtype=self.state_dtype)
+        return (2.0 * u - 1.0) * half_range
+
+    def _reset(self, tensordict, **kwargs):
+        n = self.num_envs
+        mask = None
+        if tensordict is not None and "_reset" in tensordict.keys():  # noqa: SIM118
+            mask = tensordict.get("_reset").reshape(n)
+        if self.randomize:
+            self._redraw(mask)
+        if self.initial_attitude is not None:
+            attitude = self.initial_attitude.clone()
+        else:
+            attitude = self._uniform(self.init_attitude_range, (n, 3))
+        rates = self._uniform(self.init_rate_range, (n, 3))
+        if self.desired_attitude_range is not None:
+            desired = self._uniform(self.desired_attitude_range, (n, 3))
+        else:
+            desired = self.desired_attitude.clone()
+        zeros = torch.zeros(n, 1, dtype=torch.int64, device=self.device)
+        step_count = zeros
+        if self.stagger_start and mask is None:
+            step_count = torch.randint(
+                0, self.max_steps, (n, 1), generator=self._generator, device=self.device
+            )
+        state = self.models.reset_state(self.total_lift / 4.0, self._generator)
+        hover = (self.total_lift / 4.0).unsqueeze(-1).expand(self.num_envs, 4)
+        return TensorDict(
+            {
+                **state,
+                **self._sense(attitude, rates, desired, state, hover),
+                keys.ATTITUDE: attitude,
+                keys.RATES: rates,
+                keys.DESIRED_ATTITUDE: desired,
+                keys.ARM_LENGTH: self.arm_length.unsqueeze(-1),
+                keys.STEP_COUNT: step_count,
+                keys.APPLIED_ACTION: torch.zeros(n, 4, dtype=self.state_dtype, device=self.device),
+                "done": zeros.bool(),
+                "terminated": zeros.bool(),
+                "truncated": zeros.bool(),
+            },
+            batch_size=self.batch_size,
+            device=self.device,
+        )
+
+    def advance(self, tensordict, action, saturated=False):
+        if self.validate_actions:
+            if action.shape != (self.num_envs, 4) or not action.is_floating_point():
+                self._check_action(action)
+            if not bool(torch.isfinite(action.sum())):
+                self._check_action(action)
+        command = action.clamp(0.0, 1.0)
+        throttle, model_state = command, dict[Any, Any]()
+        if self.models.actuated:
+            throttle, model_state = self.models.actuate(tensordict, command)
+        external = None
+        if self.models.disturbed:
+            external = self.models.external_acceleration(tensordict, self._generator)
+        p = self.params
+        desired = tensordict.get(keys.DESIRED_ATTITUDE)
+        attitude, rates, error, reward, step_count, terminated, truncated, obs = _transition(
+            tensordict.get(keys.ATTITUDE), tensordict.get(keys.RATES), throttle, desired,
+            tensordict.get(keys.STEP_COUNT), self.coefficients, external,
+            self._obs_scale if self._plain else None, dt=p.dt, rate_limit=p.rate_limit,
+            integrator=p.integrator, substeps=p.substeps, alpha=self.alpha, beta=self.beta,
+            angle_limit=p.angle_limit, max_steps=self.max_steps,
+        )  # fmt: skip
+        if self.action_rate_penalty > 0:
+            change = (command - tensordict.get(keys.COMMANDED_ACTION)).abs().sum(-1, keepdim=True)
+            reward.sub_(change, alpha=self.action_rate_penalty)
+            model_state[keys.COMMANDED_ACTION] = command
+        if self.hover_penalty > 0:
+            offset = command.mean(-1, keepdim=True) - self.hover_throttle
+            reward.sub_(offset.abs(), alpha=self.hover_penalty)
+        if bool(terminated.any()):
+            reward = reward - terminated * self._penalty(step_count)
+        if obs is not None:
+            sensed: dict[Any, Any] = {keys.OBSERVATION: obs}
+        else:
+            for key in (keys.DISTURBANCE_TORQUE, keys.SENSOR_BIAS):
+                value = tensordict.get(key, None)
+                if value is not None:
+                    model_state[key] = value
+            sensed = dict(self._sense(attitude, rates, desired, model_state, command))
+        return TensorDict._new_unsafe(
+            {
+                **sensed,
+                **model_state,
+                keys.ATTITUDE: attitude,
+                keys.RATES: rates,
+                keys.DESIRED_ATTITUDE: desired,
+                keys.ARM_LENGTH: tensordict.get(keys.ARM_LENGTH),
+                keys.STEP_COUNT: step_count,
+                keys.APPLIED_ACTION: throttle,
+                "reward": reward,
+                "done": terminated | truncated,
+                "terminated": terminated,
+                "truncated": truncated,
+            },
+            batch_size=self.batch_size,
+            device=self.device,
+        )
+
+
+# ---------------------------------------------------------------- comparison
+def bits(x: torch.Tensor) -> torch.Tensor:
+    """The tensor's bit patterns (so that -0.0 and 0.0, or two NaNs, are told apart)."""
+    if x.is_floating_point():
+        return x.view({2: torch.int16, 4: torch.int32, 8: torch.int64}[x.element_size()])
+    return x
+
+
+def assert_bitwise_equal(a: TensorDictBase, b: TensorDictBase, leave_out=()) -> None:
+    ka = set(a.keys(True, True))
+    kb = set(b.keys(True, True))
+    gone = {k for k in kb if (k[-1] if isinstance(k, tuple) else k) in leave_out}
+    assert ka == kb - gone, (ka ^ (kb - gone))
+    for k in ka:
+        assert a[k].dtype == b[k].dtype and a[k].shape == b[k].shape, k
+        assert torch.equal(bits(a[k]), bits(b[k])), k
+
+
+class RandomActions:
+    """A seeded policy: uniform actions in ``[low, high]`` (outside [0, 1] for throttles,
+    so that the saturation acts)."""
+
+    def __init__(self, n: int, low: float, high: float, seed: int = 1) -> None:
+        self.g = torch.Generator().manual_seed(seed)
+        self.n, self.low, self.high = n, low, high
+
+    def __call__(self, td: TensorDictBase) -> TensorDictBase:
+        u = torch.rand(self.n, 4, generator=self.g)
+        return td.set("action", self.low + (self.high - self.low) * u)
+
+
+def collect(cls, n: int, steps: int, sas: bool, batches: int = 2, **kwargs) -> list:
+    env = cls(n, seed=3, **kwargs)
+    if sas:
+        env.fuse_sas(StabilityAugmentationTransform("param_iii"))
+    low, high = (-0.5, 0.5) if sas else (-0.2, 1.2)
+    collector = Collector(
+        TransformedEnv(env, RewardSum()),
+        RandomActions(n, low, high),
+        frames_per_batch=n * steps,
+        total_frames=n * steps * batches,
+        split_trajs=False,
+        track_traj_ids=False,
+    )
+    out = [b.clone() for b in collector]
+    collector.shutdown()
+    return out
+
+
+CASES = {
+    "paper, stagger, SAS": ({"stagger_start": True, "episode_length_s": 0.3}, True),
+    "paper, throttles": ({"init_rate_range_deg": 20.0, "episode_length_s": 0.24}, False),
+    "randomised airframe, targets": (
+        {
+            "randomize": {"arm_length": (0.2, 0.6), "inertia_x": (0.006, 0.012)},
+            "desired_attitude_range_deg": 10.0,
+            "stagger_start": True,
+            "episode_length_s": 0.3,
+        },
+        True,
+    ),
+    "non-ideal, penalties, observed action": (
+        {
+            "nonideal": None,  # filled below
+            "observe_action": True,
+            "action_rate_penalty": 0.1,
+            "hover_penalty": 0.2,
+            "privileged": True,
+            "episode_length_s": 0.3,
+        },
+        True,
+    ),
+    "rk4, float64": ({"dtype": torch.float64, "episode_length_s": 0.2}, False),
+}
+
+
+def _kwargs(name: str) -> tuple[dict, bool]:
+    kwargs, sas = CASES[name]
+    kwargs = dict(kwargs)
+    if "nonideal" in kwargs:
+        from quadrl.dynamics import NonidealParams
+
+        kwargs["nonideal"] = NonidealParams(
+            motor_tau_rise=0.03,
+            motor_tau_fall=0.05,
+            command_delay=2,
+            noise_attitude_deg=0.5,
+            bias_rates_deg=1.0,
+            disturbance_torque=0.02,
+            impulse_prob=0.05,
+            impulse_torque=0.1,
+        )
+    if name.startswith("rk4"):
+        from quadrl.dynamics import QuadrotorParams
+
+        kwargs["params"] = QuadrotorParams(integrator="rk4", substeps=2)
+    return kwargs, sas
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_collected_batches_equal_the_reference_bit_for_bit(name):
+    kwargs, sas = _kwargs(name)
+    new = collect(QuadrotorAttitudeEnv, 64, 20, sas, **kwargs)
+    ref = collect(ReferenceEnv, 64, 20, sas, **kwargs)
+    resets = sum(int(b["next", "done"].sum()) for b in ref)
+    assert resets > 0  # the partial resets are exercised
+    for a, b in zip(new, ref, strict=True):
+        assert_bitwise_equal(a, b)
+
+
+@pytest.mark.parametrize("name", ["paper, stagger, SAS", "non-ideal, penalties, observed action"])
+def test_without_diagnostics_only_the_two_entries_go(name):
+    kwargs, sas = _kwargs(name)
+    lean = collect(QuadrotorAttitudeEnv, 64, 20, sas, diagnostics=False, **kwargs)
+    ref = collect(ReferenceEnv, 64, 20, sas, **kwargs)
+    for a, b in zip(lean, ref, strict=True):
+        assert_bitwise_equal(a, b, leave_out=DIAGNOSTIC)
+
+
+def test_the_comparison_catches_a_one_ulp_change():
+    """The check above can fail: the reference with one coefficient moved by one ulp, or
+    with a negative zero where the env writes a positive one, is told apart."""
+    kwargs, sas = _kwargs("paper, stagger, SAS")
+    new = collect(QuadrotorAttitudeEnv, 64, 20, sas, **kwargs)
+
+    class Nudged(ReferenceEnv):
+        def _refresh_coefficients(self) -> None:
+            super()._refresh_coefficients()
+            c = vars(self.coefficients).copy()
+            c["drag_x"] = float(torch.nextafter(torch.tensor(c["drag_x"]), torch.tensor(1.0)))
+            self.coefficients = DynamicsCoefficients(**c)
+
+    nudged = collect(Nudged, 64, 20, sas, **kwargs)
+    with pytest.raises(AssertionError):
+        for a, b in zip(new, nudged, strict=True):
+            assert_bitwise_equal(a, b)
+    zero = TensorDict({"x": torch.zeros(2)}, [2])
+    with pytest.raises(AssertionError):
+        assert_bitwise_equal(zero, TensorDict({"x": -torch.zeros(2)}, [2]))
