@@ -4,7 +4,8 @@ Measures (a) the raw dynamics (``quadrl.dynamics.integrate`` in a Python loop), 
 ``QuadrotorAttitudeEnv`` and (c) the SAS-wrapped env through ``env.rollout(n_steps,
 policy=<fixed action>, break_when_any_done=False)``, both as ``TransformedEnv(env,
 StabilityAugmentationTransform)`` and with the SAS fused into the env step
-(``QuadrotorAttitudeEnv.fuse_sas``, the training default), (d) the fused env in
+(``QuadrotorAttitudeEnv.fuse_sas``, the training default), also without the entries the
+step never reads back (``info_keys=False``, as training builds it), (d) the fused env in
 ``rollout``'s own step loop stacked time-first, and (e) the same arithmetic in a plain
 torch loop without TensorDict or TorchRL (the reference of the 0.5x goal); optionally
 ``torch.compile`` of the dynamics step and of the plain loop. ``--breakdown`` times the
@@ -344,6 +345,7 @@ def goal_lines(results: dict[int, dict[str, tuple[float, float]]]) -> list[str]:
         for col in (
             "env + SAS (TransformedEnv)",
             "env + SAS (fused)",
+            "fused, training keys",
             "fused, compiled step",
             "env + SAS (fused), Collector",
         ):
@@ -388,7 +390,13 @@ def main(argv: Sequence[str] | None = None) -> str:
     if DEVICE.type == "cuda" and not torch.cuda.is_available():
         raise SystemExit(f"--device {args.device}: CUDA is not available on this machine")
     info = dict(machine_info(), **{"torch threads": str(torch.get_num_threads())})
-    cols = ["raw dynamics", "env", "env + SAS (TransformedEnv)", "env + SAS (fused)"]
+    cols = [
+        "raw dynamics",
+        "env",
+        "env + SAS (TransformedEnv)",
+        "env + SAS (fused)",
+        "fused, training keys",
+    ]
     if args.collector:
         cols += ["env + SAS (fused), Collector"]
     if args.compile:
@@ -410,6 +418,9 @@ def main(argv: Sequence[str] | None = None) -> str:
         r["env"] = bench_rollout(n, steps, args.repeats, sas=False)
         r["env + SAS (TransformedEnv)"] = bench_rollout(n, steps, args.repeats, sas=True)
         r["env + SAS (fused)"] = bench_rollout(n, steps, args.repeats, sas=True, fused=True)
+        r["fused, training keys"] = bench_rollout(
+            n, steps, args.repeats, sas=True, fused=True, info_keys=False
+        )
         if args.compile:  # env.compile: the step's arithmetic compiled (warm-up compiles it)
             r["fused, compiled step"] = bench_rollout(
                 n, steps, args.repeats, sas=True, fused=True, compile_step=True
@@ -435,7 +446,10 @@ def main(argv: Sequence[str] | None = None) -> str:
         "`quadrl.dynamics.integrate` in a Python loop for the raw column; the Collector "
         'column gathers `frames_per_batch = envs x steps` per batch; "fused" is the SAS law '
         "inside the env step (`QuadrotorAttitudeEnv.fuse_sas`, the training default, the same "
-        'numbers as the transform); "compiled step" adds `env.compile` (the step\'s '
+        'numbers as the transform); "training keys" is the fused env as training builds it, '
+        "without the entries the step never reads back (`info_keys=False`: no "
+        "`arm_length`, `applied_action` and fixed `desired_attitude`, the same numbers "
+        'otherwise); "compiled step" adds `env.compile` (the step\'s '
         "arithmetic through `torch.compile`, compiled in the warm-up run); "
         '"time-first stack" is the fused env in `rollout`\'s own '
         "loop with the result stacked (T, N) instead of (N, T); "

@@ -94,14 +94,17 @@ class QuadrotorAttitudeEnv(EnvBase):
             start each env's step count uniformly in ``[0, max_steps)``, so that the first
             episodes truncate at spread-out steps and later episode ends stay spread
             (partial resets start at 0 as usual).
-        diagnostics: write ``"arm_length"`` (the episode's arm length, constant between
-            resets) and ``"applied_action"`` (the throttle applied over the step) into
-            every step and reset (the default). ``False`` leaves both out of the output and
-            the observation spec: TorchRL then neither copies, stacks nor merges them at
-            partial resets, which the training collector does at every step and nothing
-            in training reads (:func:`quadrl.training.factory.build_learner` turns them off;
-            evaluation, export and the Gymnasium envs keep them). Every other entry is the
-            same bit for bit.
+        info_keys: write the entries the step never reads back into every step and reset
+            (the default): ``"arm_length"`` (the episode's arm length, constant between
+            resets), ``"applied_action"`` (the throttle applied over the step) and, with a
+            fixed target (no ``desired_attitude_range_deg``), ``"desired_attitude"``.
+            ``False`` leaves them out of the output and the observation spec (the step
+            then takes the fixed target from the env, or from the tensordict where a
+            caller puts one there): TorchRL neither copies, stacks nor merges them at
+            partial resets, which a collector does at every step. Training turns them off
+            (:func:`quadrl.training.factory.build_learner`: nothing in training reads
+            them); evaluation, export, the Gymnasium envs and the PD controllers, which
+            read them, keep the default. Every other entry is the same bit for bit.
         compile_step: run the step's arithmetic (integration, Eq. 18 reward, termination,
             truncation and, for the paper's model, the observation; :func:`transition`)
             through ``torch.compile``, compiled at the first step (tens of seconds on a
@@ -136,7 +139,7 @@ class QuadrotorAttitudeEnv(EnvBase):
         hover_penalty: float = 0.0,
         validate_actions: bool = True,
         stagger_start: bool = False,
-        diagnostics: bool = True,
+        info_keys: bool = True,
         compile_step: bool = False,
         seed: int | None = None,
         dtype: torch.dtype = torch.float32,
@@ -155,9 +158,9 @@ class QuadrotorAttitudeEnv(EnvBase):
         self.alpha, self.beta = float(alpha), float(beta)
         self.validate_actions = validate_actions
         self.stagger_start = bool(stagger_start)
-        if not isinstance(diagnostics, bool):
-            raise TypeError(f"diagnostics must be a bool, got {diagnostics!r}")
-        self.diagnostics = diagnostics
+        if not isinstance(info_keys, bool):
+            raise TypeError(f"info_keys must be a bool, got {info_keys!r}")
+        self.info_keys = info_keys
         if not isinstance(compile_step, bool):
             raise TypeError(f"compile_step must be a bool, got {compile_step!r}")
         self.compile_step = compile_step
@@ -217,6 +220,8 @@ class QuadrotorAttitudeEnv(EnvBase):
                 "desired_attitude_range_deg", desired_attitude_range_deg, limit_deg
             )
         )
+        # a fixed target is a constant of the env: carried in the tensordict only as info
+        self.carries_target = info_keys or self.desired_attitude_range is not None
         max_desired = (
             float(self.desired_attitude_range.max())
             if self.desired_attitude_range is not None
@@ -306,23 +311,21 @@ class QuadrotorAttitudeEnv(EnvBase):
     def _make_specs(self) -> None:
         n, dev, dt = self.num_envs, self.device, self.state_dtype
         rl = self.params.rate_limit
-        self.observation_spec = Composite(
-            {
-                keys.OBSERVATION: Unbounded((n, 6), device=dev, dtype=dt),
-                keys.ATTITUDE: Unbounded((n, 3), device=dev, dtype=dt),
-                keys.RATES: Bounded(-rl, rl, (n, 3), device=dev, dtype=dt),
-                keys.DESIRED_ATTITUDE: Unbounded((n, 3), device=dev, dtype=dt),
-                keys.STEP_COUNT: Unbounded((n, 1), device=dev, dtype=torch.int64),
-                **self.models.specs(),
-            },
-            shape=(n,),
-            device=dev,
-        )
-        if self.diagnostics:
-            self.observation_spec[keys.APPLIED_ACTION] = Bounded(
-                0.0, 1.0, (n, 4), device=dev, dtype=dt
-            )
-            self.observation_spec[keys.ARM_LENGTH] = Unbounded((n, 1), device=dev, dtype=dt)
+        specs: dict[str, Any] = {
+            keys.OBSERVATION: Unbounded((n, 6), device=dev, dtype=dt),
+            keys.ATTITUDE: Unbounded((n, 3), device=dev, dtype=dt),
+            keys.RATES: Bounded(-rl, rl, (n, 3), device=dev, dtype=dt),
+            keys.DESIRED_ATTITUDE: Unbounded((n, 3), device=dev, dtype=dt),
+            keys.STEP_COUNT: Unbounded((n, 1), device=dev, dtype=torch.int64),
+            keys.APPLIED_ACTION: Bounded(0.0, 1.0, (n, 4), device=dev, dtype=dt),
+            keys.ARM_LENGTH: Unbounded((n, 1), device=dev, dtype=dt),
+            **self.models.specs(),
+        }
+        if not self.carries_target:
+            del specs[keys.DESIRED_ATTITUDE]
+        if not self.info_keys:
+            del specs[keys.APPLIED_ACTION], specs[keys.ARM_LENGTH]
+        self.observation_spec = Composite(specs, shape=(n,), device=dev)
         if self.observe_action:
             self.observation_spec[keys.OBSERVATION] = Unbounded((n, 10), device=dev, dtype=dt)
         if self.privileged:
@@ -364,7 +367,10 @@ class QuadrotorAttitudeEnv(EnvBase):
         if self.desired_attitude_range is not None:
             desired = self._uniform(self.desired_attitude_range, (n, 3))
         else:
-            desired = self.desired_attitude.clone()
+            # a copy where the tensordict carries it: TorchRL merges resets into it in place
+            desired = (
+                self.desired_attitude.clone() if self.carries_target else self.desired_attitude
+            )
         dev = self.device
         if self.stagger_start and mask is None:
             step_count = torch.randint(
@@ -372,10 +378,10 @@ class QuadrotorAttitudeEnv(EnvBase):
             )
         else:
             step_count = torch.zeros(n, 1, dtype=torch.int64, device=dev)
-        out = self.models.reset_state(self.total_lift / 4.0, self._generator)
+        out: dict[Any, Any] = self.models.reset_state(self.total_lift / 4.0, self._generator)
         self._observe(out, attitude, rates, desired)
         out[keys.STEP_COUNT] = step_count
-        if self.diagnostics:
+        if self.info_keys:
             out[keys.APPLIED_ACTION] = torch.zeros(n, 4, dtype=self.state_dtype, device=dev)
         for key in ("done", "terminated", "truncated"):
             out[key] = torch.zeros(n, 1, dtype=torch.bool, device=dev)
@@ -397,9 +403,17 @@ class QuadrotorAttitudeEnv(EnvBase):
         out.update(self._sense(attitude, rates, desired, out, hover))
         out[keys.ATTITUDE] = attitude
         out[keys.RATES] = rates
-        out[keys.DESIRED_ATTITUDE] = desired
-        if self.diagnostics:
+        if self.carries_target:
+            out[keys.DESIRED_ATTITUDE] = desired
+        if self.info_keys:
             out[keys.ARM_LENGTH] = self.arm_length.unsqueeze(-1)
+
+    def target(self, tensordict: TensorDictBase) -> torch.Tensor:
+        """The desired attitude ``(N, 3)`` (rad) of the envs' episodes: the tensordict's
+        ``"desired_attitude"``, or, where it carries none (``info_keys=False`` with a fixed
+        target), the env's fixed target."""
+        desired = tensordict.get(keys.DESIRED_ATTITUDE, None)
+        return self.desired_attitude if desired is None else desired
 
     def fuse_sas(self, transform) -> None:
         """Apply a :class:`~quadrl.transforms.StabilityAugmentationTransform`'s law inside
@@ -595,7 +609,7 @@ class QuadrotorAttitudeEnv(EnvBase):
                 )
             # the measured state where a sensor model is on, as the transform path reads it
             attitude, rates = keys.measured_state(tensordict)
-            error = attitude - tensordict.get(keys.DESIRED_ATTITUDE)
+            error = attitude - self.target(tensordict)
             lift = self.total_lift if self._sas_lift is None else self._sas_lift
             action = sas_throttle(error, rates, action, self._sas_gains, lift)
             return self.advance(tensordict, action, saturated=True)
@@ -627,7 +641,7 @@ class QuadrotorAttitudeEnv(EnvBase):
         p = self.params
         if self._transition is None:
             self._transition = compiled_transition() if self.compile_step else transition
-        desired = tensordict.get(keys.DESIRED_ATTITUDE)
+        desired = self.target(tensordict)
         attitude, rates, error, reward, step_count, terminated, truncated, obs = self._transition(
             tensordict.get(keys.ATTITUDE),
             tensordict.get(keys.RATES),
@@ -667,11 +681,12 @@ class QuadrotorAttitudeEnv(EnvBase):
         out.update(model_state)
         out[keys.ATTITUDE] = attitude
         out[keys.RATES] = rates
-        out[keys.DESIRED_ATTITUDE] = desired
-        if self.diagnostics:
+        if self.carries_target:
+            out[keys.DESIRED_ATTITUDE] = desired
+        if self.info_keys:
             out[keys.ARM_LENGTH] = tensordict.get(keys.ARM_LENGTH)  # changes only at reset
         out[keys.STEP_COUNT] = step_count
-        if self.diagnostics:
+        if self.info_keys:
             out[keys.APPLIED_ACTION] = throttle
         out["reward"] = reward
         out["done"] = terminated | truncated

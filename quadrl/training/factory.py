@@ -79,7 +79,9 @@ def build_learner(cfg: TrainConfig, device: torch.device) -> Learner:
     (env reset draws use the env's own generator), so a caller that seeds torch first gets
     the same weights on every path.
     """
-    env = make_env(cfg.env, cfg.sas, device, seed=cfg.seed, gamma=cfg.algo.gamma)
+    # info_keys=False: the collector neither copies nor merges "arm_length",
+    # "applied_action" and a fixed "desired_attitude": nothing in training reads them
+    env = make_env(cfg.env, cfg.sas, device, seed=cfg.seed, gamma=cfg.algo.gamma, info_keys=False)
     obs_dim, privileged_dim = input_dims(env)
     actor = build_actor(env.action_spec, obs_dim, **model_kwargs(cfg.model)).to(device)
     critic = build_critic(

@@ -62,11 +62,24 @@ class StabilityAugmentationTransform(Transform):
             )
         return base.total_lift
 
+    def _target(self, tensordict: TensorDictBase):
+        desired = tensordict.get(keys.DESIRED_ATTITUDE, None)
+        if desired is not None:
+            return desired
+        # an env built with info_keys=False does not carry a fixed target: it holds it
+        base = self.parent.base_env if self.parent is not None else None
+        if base is None or not hasattr(base, "target"):
+            raise KeyError(
+                f"StabilityAugmentationTransform needs {keys.DESIRED_ATTITUDE!r} in the "
+                "tensordict or a QuadrotorAttitudeEnv parent"
+            )
+        return base.target(tensordict)
+
     def augment(self, tensordict: TensorDictBase):
         """``k(s)`` for the state in ``tensordict``: ``(*B, 4)`` unclipped throttles."""
         # the measured state where the env has a sensor model on (a real SAS sees its IMU)
         attitude, rates = keys.measured_state(tensordict)
-        error = attitude - tensordict.get(keys.DESIRED_ATTITUDE)
+        error = attitude - self._target(tensordict)
         return pd_throttle(error, rates, self.gains, self.total_lift)
 
     def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -77,7 +90,7 @@ class StabilityAugmentationTransform(Transform):
                 f"residual action must have shape {expected}, got {tuple(residual.shape)}"
             )
         attitude, rates = keys.measured_state(tensordict)  # what the IMU reports
-        error = attitude - tensordict.get(keys.DESIRED_ATTITUDE)
+        error = attitude - self._target(tensordict)
         applied = sas_throttle(error, rates, residual, self.gains, self.total_lift)  # Eq. 14
         tensordict.set("action", applied)
         return tensordict

@@ -5,8 +5,9 @@ Python-float coefficients, Eq. 4, Eq. 18) as they were before the per-step cost 
 (quadrl ``22144df``). Collected batches of the current env and of the reference, same seed,
 same actions, must be equal in every bit of every entry (``-0.0`` against ``0.0``
 included), through partial resets, staggered starts, randomised airframes, the fused SAS
-law and the non-ideal models. With ``diagnostics=False`` the batch lacks exactly
-``"arm_length"`` and ``"applied_action"`` and every other entry is the same.
+law and the non-ideal models. With ``info_keys=False`` the batch lacks exactly
+``"arm_length"``, ``"applied_action"`` and, with a fixed target, ``"desired_attitude"``,
+and every other entry is the same.
 """
 
 from __future__ import annotations
@@ -17,14 +18,14 @@ import pytest
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.collectors import Collector
-from torchrl.envs import RewardSum, TransformedEnv
+from torchrl.envs import Compose, RewardSum, TransformedEnv
 
 from quadrl import keys
 from quadrl.dynamics import DynamicsCoefficients
 from quadrl.envs import QuadrotorAttitudeEnv
 from quadrl.transforms import StabilityAugmentationTransform
 
-DIAGNOSTIC = (keys.ARM_LENGTH, keys.APPLIED_ACTION)
+INFO = (keys.ARM_LENGTH, keys.APPLIED_ACTION)
 
 
 # ---------------------------------------------------------------- the reference (22144df)
@@ -208,7 +209,7 @@ def assert_bitwise_equal(a: TensorDictBase, b: TensorDictBase, leave_out=()) -> 
     ka = set(a.keys(True, True))
     kb = set(b.keys(True, True))
     gone = {k for k in kb if (k[-1] if isinstance(k, tuple) else k) in leave_out}
-    assert ka == kb - gone, (ka ^ (kb - gone))
+    assert ka == kb - gone, ka ^ (kb - gone)
     for k in ka:
         assert a[k].dtype == b[k].dtype and a[k].shape == b[k].shape, k
         assert torch.equal(bits(a[k]), bits(b[k])), k
@@ -227,13 +228,18 @@ class RandomActions:
         return td.set("action", self.low + (self.high - self.low) * u)
 
 
-def collect(cls, n: int, steps: int, sas: bool, batches: int = 2, **kwargs) -> list:
+def collect(
+    cls, n: int, steps: int, sas: bool, batches: int = 2, fused: bool = True, **kwargs
+) -> list:
     env = cls(n, seed=3, **kwargs)
-    if sas:
+    transforms = [RewardSum()]
+    if sas and fused:
         env.fuse_sas(StabilityAugmentationTransform("param_iii"))
+    elif sas:
+        transforms.insert(0, StabilityAugmentationTransform("param_iii"))
     low, high = (-0.5, 0.5) if sas else (-0.2, 1.2)
     collector = Collector(
-        TransformedEnv(env, RewardSum()),
+        TransformedEnv(env, Compose(*transforms)),
         RandomActions(n, low, high),
         frames_per_batch=n * steps,
         total_frames=n * steps * batches,
@@ -306,13 +312,41 @@ def test_collected_batches_equal_the_reference_bit_for_bit(name):
         assert_bitwise_equal(a, b)
 
 
-@pytest.mark.parametrize("name", ["paper, stagger, SAS", "non-ideal, penalties, observed action"])
-def test_without_diagnostics_only_the_two_entries_go(name):
+@pytest.mark.parametrize(
+    "name",
+    [
+        "paper, stagger, SAS",
+        "randomised airframe, targets",
+        "non-ideal, penalties, observed action",
+    ],
+)
+@pytest.mark.parametrize("fused", [True, False])
+def test_without_info_keys_only_the_info_entries_go(name, fused):
     kwargs, sas = _kwargs(name)
-    lean = collect(QuadrotorAttitudeEnv, 64, 20, sas, diagnostics=False, **kwargs)
-    ref = collect(ReferenceEnv, 64, 20, sas, **kwargs)
+    lean = collect(QuadrotorAttitudeEnv, 64, 20, sas, fused=fused, info_keys=False, **kwargs)
+    ref = collect(ReferenceEnv, 64, 20, sas, fused=fused, **kwargs)
+    fixed_target = "desired_attitude_range_deg" not in kwargs
+    gone = (*INFO, keys.DESIRED_ATTITUDE) if fixed_target else INFO
     for a, b in zip(lean, ref, strict=True):
-        assert_bitwise_equal(a, b, leave_out=DIAGNOSTIC)
+        assert_bitwise_equal(a, b, leave_out=gone)
+
+
+def test_info_keys_default_keeps_the_spec_and_off_drops_exactly_the_info_entries():
+    ref = ReferenceEnv(4, seed=0)
+    env = QuadrotorAttitudeEnv(4, seed=0)
+    assert list(env.observation_spec.keys()) == list(ref.observation_spec.keys())
+    assert list(env.reset().keys()) == list(ref.reset().keys())
+    lean = QuadrotorAttitudeEnv(4, seed=0, info_keys=False)
+    spec_keys = list(ref.observation_spec.keys())
+    kept = [k for k in spec_keys if k not in (*INFO, keys.DESIRED_ATTITUDE)]
+    assert list(lean.observation_spec.keys()) == kept
+    moving = QuadrotorAttitudeEnv(4, seed=0, info_keys=False, desired_attitude_range_deg=5.0)
+    assert keys.DESIRED_ATTITUDE in list(moving.observation_spec.keys())
+    td = lean.reset()
+    assert set(td.keys()) == set(kept) | {"done", "terminated", "truncated"}
+    torch.testing.assert_close(lean.target(td), lean.desired_attitude)
+    with pytest.raises(TypeError, match="info_keys must be a bool"):
+        QuadrotorAttitudeEnv(4, info_keys=1)
 
 
 def test_the_comparison_catches_a_one_ulp_change():
