@@ -50,22 +50,53 @@ DEFAULT_STEPS = {1: 2000, 64: 1000, 256: 1000, 4096: 300, 16384: 200, 65536: 40,
 
 
 # ---------------------------------------------------------------- timing helpers
+CLOCKS: dict[str, Callable[[], float]] = {"wall": time.perf_counter, "cpu": time.process_time}
+"""``cpu``: this process's CPU time (one torch thread only: it sums over threads), which
+leaves out the waits for a core while other processes run; ``wall`` on CUDA, where the
+GPU's time is not this process's CPU time."""
+CLOCK: Callable[[], float] = time.perf_counter
+
+
 def time_runs(fn: Callable[[], object], repeats: int) -> list[float]:
     fn()  # warm-up (allocator, lazy init, compilation)
-    out = []
-    for _ in range(repeats):
-        sync()
-        t0 = time.perf_counter()
-        fn()
-        sync()
-        out.append(time.perf_counter() - t0)
-    return out
+    return [time_once(fn) for _ in range(repeats)]
+
+
+def time_once(fn: Callable[[], object]) -> float:
+    sync()
+    t0 = CLOCK()
+    fn()
+    sync()
+    return CLOCK() - t0
 
 
 def rate(n_envs: int, steps: int, seconds: list[float]) -> tuple[float, float]:
     """(best, median) env-steps/s."""
     per = [n_envs * steps / s for s in seconds]
     return max(per), statistics.median(per)
+
+
+def interleaved(
+    runners: dict[str, Callable[[], object]], repeats: int
+) -> tuple[dict[str, list[float]], dict[str, float]]:
+    """Time every runner once per round, ``repeats`` rounds, the order rotating between
+    rounds, so that load drift on a shared machine hits every column alike. Returns the
+    seconds per run of each column and the seconds of each one's first (warm-up, compiling)
+    call."""
+    first = {name: time_once(fn) for name, fn in runners.items()}
+    names = list(runners)
+    seconds: dict[str, list[float]] = {name: [] for name in names}
+    for r in range(repeats):
+        k = r % len(names)
+        for name in names[k:] + names[:k]:
+            seconds[name].append(time_once(runners[name]))
+    return seconds, first
+
+
+def paired_ratio(a: list[float], b: list[float]) -> float:
+    """Median over rounds of the rate of ``a`` over the rate of ``b`` (same work per run):
+    the ratio of two columns measured side by side."""
+    return statistics.median(tb / ta for ta, tb in zip(a, b, strict=True))
 
 
 def fixed_policy(action: torch.Tensor) -> Callable[[TensorDictBase], TensorDictBase]:
@@ -98,7 +129,8 @@ def sync() -> None:
         torch.cuda.synchronize(DEVICE)
 
 
-def bench_raw(n: int, steps: int, repeats: int, compiled: bool = False):
+def raw_runner(n: int, steps: int, compiled: bool = False) -> Callable[[], None]:
+    """``quadrl.dynamics.integrate`` in a Python loop."""
     env = QuadrotorAttitudeEnv(n, seed=0, device=DEVICE)
     c, p = env.coefficients, env.params
     throttle = torch.full((n, 4), 0.5, device=DEVICE)
@@ -112,46 +144,34 @@ def bench_raw(n: int, steps: int, repeats: int, compiled: bool = False):
         for _ in range(steps):
             att, rates = step(att, rates, throttle, c, p.dt, p.rate_limit)
 
-    t0 = time.perf_counter()
-    run()  # includes compilation when compiled
-    first = time.perf_counter() - t0
-    return rate(n, steps, time_runs(run, repeats)), first
+    return run
 
 
-def bench_rollout(n: int, steps: int, repeats: int, sas: bool, fused: bool = False, **kwargs):
+def rollout_runner(n: int, steps: int, sas: bool, fused: bool = False, **kwargs):
     env = make_env(n, sas, fused, **kwargs)
     action = zeros(n, 4) if sas else torch.full((n, 4), 0.5, device=DEVICE)
     policy = fixed_policy(action)
-    return rate(
-        n,
-        steps,
-        time_runs(lambda: env.rollout(steps, policy, break_when_any_done=False), repeats),
-    )
+    return lambda: env.rollout(steps, policy, break_when_any_done=False)
 
 
-def bench_collector(n: int, steps: int, repeats: int, fused: bool = False):
-    """SAS env through torchrl.collectors.Collector (the training path), one batch per run."""
+def collector_runner(n: int, steps: int, fused: bool = False):
+    """SAS env through torchrl.collectors.Collector (the training path), one batch per run
+    (the collector is never shut down: it runs in this process)."""
     env = make_env(n, True, fused)
     collector = Collector(
         env,
         fixed_policy(zeros(n, 4)),
         frames_per_batch=n * steps,
-        total_frames=n * steps * (repeats + 1),
+        total_frames=-1,
         split_trajs=False,
         device=DEVICE,
         auto_register_policy_transforms=False,
     )
-    seconds, t0 = [], time.perf_counter()
-    for _ in collector:
-        sync()
-        t1 = time.perf_counter()
-        seconds.append(t1 - t0)
-        t0 = t1
-    collector.shutdown()
-    return rate(n, steps, seconds[1:])  # the first batch warms up
+    batches = iter(collector)
+    return lambda: next(batches)
 
 
-def bench_time_first_loop(n: int, steps: int, repeats: int):
+def time_first_runner(n: int, steps: int):
     """env.rollout's own loop (step_and_maybe_reset) on the fused SAS env, stacked time-first.
 
     ``torch.stack(.., 0)`` gives (T, N); ``.transpose(0, 1)`` is a free view when TorchRL's
@@ -167,7 +187,7 @@ def bench_time_first_loop(n: int, steps: int, repeats: int):
             frames.append(frame)
         return torch.stack(frames, 0)
 
-    return rate(n, steps, time_runs(run, repeats))
+    return run
 
 
 # Microbenchmarks on this machine (4096 envs, one thread): an elementwise op costs about
@@ -186,7 +206,7 @@ def sas_physics_step(att, rates, desired, residual, kmat, lift4, c, dt, rate_lim
     return att, rates, throttle, reward, terminated, obs
 
 
-def bench_plain_loop(n: int, steps: int, repeats: int, compiled: bool = False):
+def plain_runner(n: int, steps: int, compiled: bool = False):
     """The SAS env's arithmetic in a Python loop writing into preallocated (T, N, .) buffers."""
     env = make_env(n, True)
     base = env.base_env
@@ -210,11 +230,29 @@ def bench_plain_loop(n: int, steps: int, repeats: int, compiled: bool = False):
             )  # fmt: skip
             bufs["obs"][t], bufs["act"][t], bufs["rew"][t], done[t] = obs, thr, rew, term
 
-    t0 = time.perf_counter()
-    run()
-    sync()
-    first = time.perf_counter() - t0
-    return rate(n, steps, time_runs(run, repeats)), first
+    return run
+
+
+RUNNERS: dict[str, tuple[Callable[..., Callable[[], object]], dict]] = {
+    "raw dynamics": (raw_runner, {}),
+    "raw, torch.compile": (raw_runner, {"compiled": True}),
+    "env": (rollout_runner, {"sas": False}),
+    "env + SAS (TransformedEnv)": (rollout_runner, {"sas": True}),
+    "env + SAS (fused)": (rollout_runner, {"sas": True, "fused": True}),
+    "fused, training keys": (rollout_runner, {"sas": True, "fused": True, "info_keys": False}),
+    # env.compile: the step's arithmetic compiled (the warm-up call compiles it)
+    "fused, compiled step": (rollout_runner, {"sas": True, "fused": True, "compile_step": True}),
+    "env + SAS (fused), Collector": (collector_runner, {"fused": True}),
+    "fused, time-first stack": (time_first_runner, {}),
+    "SAS math, plain loop": (plain_runner, {}),
+    "SAS math, plain loop, compiled": (plain_runner, {"compiled": True}),
+}
+"""Each column: the function that builds its run (one call = ``steps`` steps of ``n`` envs)."""
+
+
+def make_runner(column: str, n: int, steps: int) -> Callable[[], object]:
+    fn, kwargs = RUNNERS[column]
+    return fn(n, steps, **kwargs)
 
 
 # ---------------------------------------------------------------- where the time goes
@@ -335,13 +373,15 @@ def profile_by_package(n: int, steps: int) -> tuple[list[tuple[str, float]], lis
 
 
 # ---------------------------------------------------------------- report
-def goal_lines(results: dict[int, dict[str, tuple[float, float]]]) -> list[str]:
-    """The issue-8 goals at 4096 envs: SAS env >= 5 M env-steps/s and >= 0.5x plain loop."""
+def goal_lines(
+    results: dict[int, dict[str, tuple[float, float]]], ratios: dict[int, dict[str, float]]
+) -> list[str]:
+    """The issue-8 goals at 4096 envs: SAS env >= 5 M env-steps/s (best run) and >= 0.5x the
+    plain loop (the median over rounds of the two measured side by side)."""
     out = []
     for n, r in results.items():
         if n != 4096:
             continue
-        plain = r["SAS math, plain loop"][0]
         for col in (
             "env + SAS (TransformedEnv)",
             "env + SAS (fused)",
@@ -351,11 +391,11 @@ def goal_lines(results: dict[int, dict[str, tuple[float, float]]]) -> list[str]:
         ):
             if col not in r:
                 continue
-            best = r[col][0]
+            best, ratio = r[col][0], ratios[n][col]
             out.append(
                 f"Goal at 4096 envs, {col}: {best / 1e6:.2f} M/s "
-                f"({'met' if best >= 5e6 else 'missed'} >= 5 M/s), {best / plain:.2f}x the plain "
-                f"loop ({'met' if best >= 0.5 * plain else 'missed'} >= 0.5x)."
+                f"({'met' if best >= 5e6 else 'missed'} >= 5 M/s), {ratio:.2f}x the plain "
+                f"loop ({'met' if ratio >= 0.5 else 'missed'} >= 0.5x)."
             )
     return out
 
@@ -382,6 +422,12 @@ def main(argv: Sequence[str] | None = None) -> str:
     ap.add_argument("--collector", action="store_true", help="also time a Collector (SAS env)")
     ap.add_argument("--profile", action="store_true", help="cProfile a SAS rollout at 4096 envs")
     ap.add_argument("--write", default=None, help="write the markdown section into this file")
+    ap.add_argument(
+        "--clock",
+        choices=("auto", *CLOCKS),
+        default="auto",
+        help="cpu: this process's CPU time (auto: on CPU with one torch thread), else wall",
+    )
     args = ap.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -405,43 +451,34 @@ def main(argv: Sequence[str] | None = None) -> str:
     cols += ["fused, time-first stack", "SAS math, plain loop"]
     if args.compile:
         cols.append("SAS math, plain loop, compiled")
+    global CLOCK
+    clock = args.clock
+    if clock == "auto":  # the CPU clock only where it measures the run: one thread, no GPU
+        clock = "cpu" if DEVICE.type == "cpu" and torch.get_num_threads() == 1 else "wall"
+    CLOCK = CLOCKS[clock]
     results: dict[int, dict[str, tuple[float, float]]] = {}
+    ratios: dict[int, dict[str, float]] = {}
     compile_s = None
     for n in args.sizes:
         steps = max(10, round(DEFAULT_STEPS.get(n, 300) * args.steps_scale))
-        r: dict[str, tuple[float, float]] = {}
-        # interleaved per size: load drift on the shared machine hits every column alike
-        r["raw dynamics"], _ = bench_raw(n, steps, args.repeats)
-        if args.compile:
-            r["raw, torch.compile"], first = bench_raw(n, steps, args.repeats, compiled=True)
-            compile_s = first if compile_s is None else max(compile_s, first)
-        r["env"] = bench_rollout(n, steps, args.repeats, sas=False)
-        r["env + SAS (TransformedEnv)"] = bench_rollout(n, steps, args.repeats, sas=True)
-        r["env + SAS (fused)"] = bench_rollout(n, steps, args.repeats, sas=True, fused=True)
-        r["fused, training keys"] = bench_rollout(
-            n, steps, args.repeats, sas=True, fused=True, info_keys=False
-        )
-        if args.compile:  # env.compile: the step's arithmetic compiled (warm-up compiles it)
-            r["fused, compiled step"] = bench_rollout(
-                n, steps, args.repeats, sas=True, fused=True, compile_step=True
-            )
-        if args.collector:
-            r["env + SAS (fused), Collector"] = bench_collector(n, steps, args.repeats, fused=True)
-        r["fused, time-first stack"] = bench_time_first_loop(n, steps, args.repeats)
-        r["SAS math, plain loop"], _ = bench_plain_loop(n, steps, args.repeats)
-        if args.compile:
-            r["SAS math, plain loop, compiled"], first = bench_plain_loop(
-                n, steps, args.repeats, compiled=True
-            )
-            compile_s = max(compile_s or 0.0, first)
-        results[n] = r
+        active = {c: make_runner(c, n, steps) for c in cols}
+        seconds, first = interleaved(active, args.repeats)
+        results[n] = {c: rate(n, steps, seconds[c]) for c in active}
+        plain = seconds["SAS math, plain loop"]
+        ratios[n] = {c: paired_ratio(seconds[c], plain) for c in active}
+        compiled = [first[c] for c in active if "compile" in c]
+        if compiled:
+            compile_s = max(compile_s or 0.0, *compiled)
         print(
-            f"{n:>6} envs x {steps} steps: " + ", ".join(f"{k} {fmt(v[0])}" for k, v in r.items())
+            f"{n:>6} envs x {steps} steps: "
+            + ", ".join(f"{k} {fmt(v[0])}" for k, v in results[n].items())
         )
 
     lines = [
         "Env-steps per second, in millions: best of "
-        f"{args.repeats} runs (median in brackets). Fixed action, "
+        f"{args.repeats} runs (median in brackets), the columns timed in interleaved "
+        f"rounds by the {clock} clock; the ratios to the plain loop are medians over the "
+        "rounds of the two measured side by side. Fixed action, "
         "`env.rollout(n_steps, policy, break_when_any_done=False)` for the env columns; "
         "`quadrl.dynamics.integrate` in a Python loop for the raw column; the Collector "
         'column gathers `frames_per_batch = envs x steps` per batch; "fused" is the SAS law '
@@ -465,7 +502,7 @@ def main(argv: Sequence[str] | None = None) -> str:
     ]
     if compile_s is not None:
         lines.append(f"First `torch.compile` call (compilation included): up to {compile_s:.1f} s.")
-    lines += ["", *goal_lines(results)]
+    lines += ["", *goal_lines(results, ratios)]
     cmd = " ".join(["python scripts/bench_env.py", *(sys.argv[1:] if argv is None else argv)])
     lines += ["", f"Command: `{cmd}`"]
     if args.breakdown:
