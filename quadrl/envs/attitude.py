@@ -625,11 +625,13 @@ class QuadrotorAttitudeEnv(EnvBase):
         if self.validate_actions:
             if action.shape != (self.num_envs, 4) or not action.is_floating_point():
                 self._check_action(action)
-            finite = torch.isfinite(action.sum())  # one reduction: NaN and inf survive a sum
+            total = action.sum()  # one reduction: NaN and inf survive a sum
             if self.device.type == "cpu":
-                if not bool(finite):
+                # the float and math.isfinite: a third of torch.isfinite's ops on a scalar
+                if not math.isfinite(float(total)):
                     self._check_action(action)  # the slow path names the bad envs
             else:  # no host sync per step on CUDA: flagged here, raised by check_actions()
+                finite = torch.isfinite(total)
                 self._nonfinite = ~finite if self._nonfinite is None else self._nonfinite | ~finite
         command = action if saturated else action.clamp(0.0, 1.0)  # actuator saturation
         throttle, model_state = command, dict[Any, Any]()
