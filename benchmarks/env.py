@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import cProfile
+import ctypes
 import math
 import os
 import pstats
@@ -97,6 +98,27 @@ def paired_ratio(a: list[float], b: list[float]) -> float:
     """Median over rounds of the rate of ``a`` over the rate of ``b`` (same work per run):
     the ratio of two columns measured side by side."""
     return statistics.median(tb / ta for ta, tb in zip(a, b, strict=True))
+
+
+def keep_freed_memory() -> None:
+    """Ask glibc's malloc to keep freed memory for reuse instead of returning it to the OS
+    (no trimming, no mmap for large blocks): ``env.rollout`` keeps every step's tensors
+    alive until its final stack, and with glibc's defaults each run faults those pages in
+    afresh (a third of a fused SAS rollout step at 4096 envs on the reference machine).
+    Changes no number, only where the memory comes from.
+
+    Raises:
+        SystemExit: not glibc (the option is Linux/glibc only).
+    """
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        raise SystemExit("--keep-freed-memory needs glibc (Linux)") from None
+    # M_TRIM_THRESHOLD, M_TOP_PAD, M_MMAP_THRESHOLD (glibc caps the last at 32 MiB)
+    for param, value in ((-1, 1 << 30), (-2, 256 << 20), (-3, 32 << 20)):
+        if mallopt(param, value) != 1:
+            raise SystemExit(f"--keep-freed-memory: mallopt({param}) failed")
 
 
 def fixed_policy(action: torch.Tensor) -> Callable[[TensorDictBase], TensorDictBase]:
@@ -428,7 +450,14 @@ def main(argv: Sequence[str] | None = None) -> str:
         default="auto",
         help="cpu: this process's CPU time (auto: on CPU with one torch thread), else wall",
     )
+    ap.add_argument(
+        "--keep-freed-memory",
+        action="store_true",
+        help="glibc keeps freed memory (no page faults for env.rollout's retained steps)",
+    )
     args = ap.parse_args(argv)
+    if args.keep_freed_memory:
+        keep_freed_memory()
     if args.threads:
         torch.set_num_threads(args.threads)
     global DEVICE
@@ -498,7 +527,12 @@ def main(argv: Sequence[str] | None = None) -> str:
             ["right"] * (len(cols) + 1),
         ),
         "",
-        machine_line(info),
+        machine_line(info)
+        + (
+            " glibc malloc kept freed memory (`--keep-freed-memory`)."
+            if args.keep_freed_memory
+            else ""
+        ),
     ]
     if compile_s is not None:
         lines.append(f"First `torch.compile` call (compilation included): up to {compile_s:.1f} s.")
