@@ -369,3 +369,57 @@ def test_the_comparison_catches_a_one_ulp_change():
     zero = TensorDict({"x": torch.zeros(2)}, [2])
     with pytest.raises(AssertionError):
         assert_bitwise_equal(zero, TensorDict({"x": -torch.zeros(2)}, [2]))
+
+
+# ---------------------------------------------------------------- the training collector
+def _training_batches(algo: str, reference: bool) -> list:
+    """Two batches of the training collector (``build_learner``'s env and collection
+    policy, the loop's collector options), seed 0; ``reference``: the same chain with the
+    base env's step, reset and dynamics those of :class:`ReferenceEnv` and every key on."""
+    from pathlib import Path
+
+    from hydra import compose, initialize_config_dir
+
+    from quadrl.config import register_configs
+    from quadrl.envs.factory import make_env
+    from quadrl.models import collection_policy
+    from quadrl.training import loop
+    from quadrl.training.factory import build_learner
+    from quadrl.training.run import prepare
+
+    register_configs()
+    conf = str(Path(__file__).resolve().parents[2] / "conf")
+    overrides = [f"algo={algo}", "env.num_envs=64", "torch_threads=1", "env.stagger_start=true"]
+    with initialize_config_dir(config_dir=conf, version_base="1.3"):
+        cfg, _, _ = prepare(compose("config", overrides=overrides))
+    torch.manual_seed(cfg.seed)
+    learner = build_learner(cfg, torch.device("cpu"))
+    env = learner.env
+    if reference:
+        env = make_env(cfg.env, cfg.sas, "cpu", seed=cfg.seed, gamma=cfg.algo.gamma)
+        env.base_env.__class__ = ReferenceEnv
+        env.base_env._refresh_coefficients()  # Python-float coefficients, as then
+    torch.manual_seed(1)  # the policy's draws
+    collector = Collector(
+        env,
+        collection_policy(learner.actor, distribution_keys=False),
+        frames_per_batch=64 * 40,
+        total_frames=64 * 80,
+        split_trajs=False,
+        auto_register_policy_transforms=False,
+        **loop.collector_options(),
+    )
+    out = [b.clone() for b in collector]
+    collector.shutdown()
+    return out
+
+
+@pytest.mark.parametrize("algo", ["ppo", "ppo_dwc_pd"])
+def test_the_training_collector_collects_the_reference_batches(algo):
+    """Same seed, the training path: every entry the lean training env writes equals the
+    reference's bit for bit (policy outputs and the episode returns included)."""
+    new = _training_batches(algo, reference=False)
+    ref = _training_batches(algo, reference=True)
+    assert sum(int(b["next", "done"].sum()) for b in ref) > 0
+    for a, b in zip(new, ref, strict=True):
+        assert_bitwise_equal(a, b, leave_out=(*INFO, keys.DESIRED_ATTITUDE))
