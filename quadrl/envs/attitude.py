@@ -410,10 +410,22 @@ class QuadrotorAttitudeEnv(EnvBase):
 
     def target(self, tensordict: TensorDictBase) -> torch.Tensor:
         """The desired attitude ``(N, 3)`` (rad) of the envs' episodes: the tensordict's
-        ``"desired_attitude"``, or, where it carries none (``info_keys=False`` with a fixed
-        target), the env's fixed target."""
+        ``"desired_attitude"``; an env that does not carry it (``info_keys=False`` with a
+        fixed target) takes its fixed target where the tensordict holds none.
+
+        Raises:
+            KeyError: an env that carries the target, stepped with a tensordict without it.
+        """
         desired = tensordict.get(keys.DESIRED_ATTITUDE, None)
-        return self.desired_attitude if desired is None else desired
+        if desired is not None:
+            return desired
+        if self.carries_target:
+            raise KeyError(
+                f"the tensordict holds no {keys.DESIRED_ATTITUDE!r}: step the tensordict "
+                "that reset() returned (this env draws a target per episode or keeps "
+                "info_keys on)"
+            )
+        return self.desired_attitude
 
     def fuse_sas(self, transform) -> None:
         """Apply a :class:`~quadrl.transforms.StabilityAugmentationTransform`'s law inside

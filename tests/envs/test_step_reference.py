@@ -345,6 +345,9 @@ def test_info_keys_default_keeps_the_spec_and_off_drops_exactly_the_info_entries
     td = lean.reset()
     assert set(td.keys()) == set(kept) | {"done", "terminated", "truncated"}
     torch.testing.assert_close(lean.target(td), lean.desired_attitude)
+    # an env that carries its target does not make one up for a tensordict without it
+    with pytest.raises(KeyError, match="holds no 'desired_attitude'"):
+        moving.target(moving.reset().exclude(keys.DESIRED_ATTITUDE))
     with pytest.raises(TypeError, match="info_keys must be a bool"):
         QuadrotorAttitudeEnv(4, info_keys=1)
 
