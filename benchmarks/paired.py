@@ -46,7 +46,11 @@ class QuadrlIteration:
         fpb = cfg.collector.frames_per_batch
         collector = Collector(
             self.learner.env,
-            collection_policy(self.learner.actor, distribution_keys=stock),
+            collection_policy(
+                self.learner.actor,
+                distribution_keys=stock,
+                per_dimension=stock or cfg.algo.loss == "dwc",
+            ),
             frames_per_batch=fpb,
             total_frames=-1,
             split_trajs=False,

@@ -112,13 +112,20 @@ class GaussianSampler(nn.Module):
     makes, so the same global RNG stream gives the same actions), the per-dimension
     log-densities (Eq. 9) and their sum, the joint log-density. Under a deterministic
     exploration type (``DETERMINISTIC``, ``MODE``, ``MEAN``) the action is the mean.
-    With ``distribution_keys=False`` the output is ``(action, log_prob, log_prob_dims)``.
+    With ``distribution_keys=False`` the output is ``(action, log_prob, log_prob_dims)``,
+    and with ``per_dimension=False`` as well ``(action, log_prob)`` (the same joint
+    log-density, summed from the same per-dimension terms).
     """
 
-    def __init__(self, head: GaussianHead, distribution_keys: bool = True) -> None:
+    def __init__(
+        self, head: GaussianHead, distribution_keys: bool = True, per_dimension: bool = True
+    ) -> None:
         super().__init__()
+        if not per_dimension and distribution_keys:
+            raise ValueError("per_dimension=False needs distribution_keys=False")
         self.head = head
         self.distribution_keys = distribution_keys
+        self.per_dimension = per_dimension
 
     def forward(self, obs: Tensor) -> tuple[Tensor, ...]:
         loc, scale = self.head(obs)
@@ -129,6 +136,8 @@ class GaussianSampler(nn.Module):
             else:
                 action = loc.detach().clone()
         dims = gaussian_log_prob(loc, scale, action)
+        if not self.per_dimension:
+            return action, dims.sum(-1)
         if not self.distribution_keys:
             return action, dims.sum(-1), dims
         return loc, scale, action, dims.sum(-1), dims
@@ -171,7 +180,7 @@ def gaussian_head(actor) -> GaussianHead | None:
 
 
 def collection_policy(
-    actor: ProbabilisticActor, distribution_keys: bool = True
+    actor: ProbabilisticActor, distribution_keys: bool = True, per_dimension: bool = True
 ) -> TensorDictModule:
     """The policy the collector runs: ``"observation"`` -> ``"loc"``, ``"scale"``,
     ``"action"``, the joint ``"action_log_prob"`` and the behaviour policy's per-dimension
@@ -190,15 +199,24 @@ def collection_policy(
             collector carries costs a copy per step (the step's output, the partial-reset
             merge, the batch). Only the :class:`GaussianSampler` path can leave them out;
             another actor writes them anyway.
+        per_dimension: write ``"action_log_prob_dims"``. Only DWC reads them (plain
+            PPO's ratio is joint, Eq. 7): the loop passes ``algo.loss == "dwc"``. Needs
+            ``distribution_keys=False`` on the :class:`GaussianSampler` path.
     """
     head = gaussian_head(actor)
     if head is not None:
-        out_keys: list[NestedKey] = ["action", "action_log_prob", keys.LOG_PROB_DIMS]
+        out_keys: list[NestedKey] = ["action", "action_log_prob"]
+        if per_dimension:
+            out_keys.append(keys.LOG_PROB_DIMS)
         if distribution_keys:
             out_keys = [keys.LOC, keys.SCALE, *out_keys]
         return TensorDictModule(
-            GaussianSampler(head, distribution_keys), in_keys=[keys.OBSERVATION], out_keys=out_keys
+            GaussianSampler(head, distribution_keys, per_dimension),
+            in_keys=[keys.OBSERVATION],
+            out_keys=out_keys,
         )
+    if not per_dimension:
+        return actor  # its own "action_log_prob" is the joint log-density
     return TensorDictSequential(actor, behaviour_log_prob_module())  # type: ignore[return-value]
 
 

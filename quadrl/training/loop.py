@@ -121,7 +121,7 @@ def train(
     loss_fn = torch.compile(loss_module) if cfg.compile else loss_module
     collector = Collector(
         env,
-        collection_policy(actor, distribution_keys=False),
+        collection_policy(actor, distribution_keys=False, per_dimension=cfg.algo.loss == "dwc"),
         compile_policy=True if cfg.compile else None,
         frames_per_batch=fpb,
         total_frames=(n_iters - iteration) * fpb,

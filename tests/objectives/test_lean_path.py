@@ -153,3 +153,23 @@ def test_collection_policy_matches_actor_plus_second_normal():
     with torch.no_grad(), set_interaction_type(ExplorationType.DETERMINISTIC):
         det = lean(TensorDict({keys.OBSERVATION: obs}, [1000]))
     assert torch.equal(det["action"], det[keys.LOC])
+
+
+def test_collection_policy_without_per_dimension_log_probs():
+    """``per_dimension=False`` (plain PPO's collection): the same action and joint
+    log-density from the same RNG draw, and no ``"action_log_prob_dims"``."""
+    torch.manual_seed(0)
+    actor = build_actor(SPEC)
+    td = TensorDict({keys.OBSERVATION: torch.randn(300, 6)}, batch_size=[300])
+    outs = []
+    for per_dimension in (True, False):
+        torch.manual_seed(1)
+        policy = collection_policy(actor, distribution_keys=False, per_dimension=per_dimension)
+        with torch.no_grad(), set_interaction_type(ExplorationType.RANDOM):
+            outs.append(policy(td.clone()))
+    full, joint = outs
+    assert keys.LOG_PROB_DIMS in full.keys() and keys.LOG_PROB_DIMS not in joint.keys()  # noqa: SIM118
+    assert torch.equal(full["action"], joint["action"])
+    assert torch.equal(full["action_log_prob"], joint["action_log_prob"])
+    with pytest.raises(ValueError, match="per_dimension=False needs distribution_keys=False"):
+        collection_policy(actor, per_dimension=False)

@@ -62,6 +62,8 @@ def test_lean_collection_learns_exactly_what_the_stock_collector_learns(
     # trajectory ids nor the Gaussian's parameters
     carried = set(load_checkpoint(lean.checkpoint)["carrier"].keys())
     assert "collector" not in carried and keys.LOC not in carried
+    # plain PPO's ratio is joint: its collector leaves the per-dimension log-probs out
+    assert (keys.LOG_PROB_DIMS in carried) == (algo != "ppo")
     assert "collector" in set(load_checkpoint(stock.checkpoint)["carrier"].keys())
 
 
