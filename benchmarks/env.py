@@ -264,6 +264,10 @@ RUNNERS: dict[str, tuple[Callable[..., Callable[[], object]], dict]] = {
     "fused, training keys": (rollout_runner, {"sas": True, "fused": True, "info_keys": False}),
     # env.compile: the step's arithmetic compiled (the warm-up call compiles it)
     "fused, compiled step": (rollout_runner, {"sas": True, "fused": True, "compile_step": True}),
+    "training keys, compiled step": (
+        rollout_runner,
+        {"sas": True, "fused": True, "info_keys": False, "compile_step": True},
+    ),
     "env + SAS (fused), Collector": (collector_runner, {"fused": True}),
     "fused, time-first stack": (time_first_runner, {}),
     "SAS math, plain loop": (plain_runner, {}),
@@ -409,6 +413,7 @@ def goal_lines(
             "env + SAS (fused)",
             "fused, training keys",
             "fused, compiled step",
+            "training keys, compiled step",
             "env + SAS (fused), Collector",
         ):
             if col not in r:
@@ -477,6 +482,7 @@ def main(argv: Sequence[str] | None = None) -> str:
     if args.compile:
         cols.insert(1, "raw, torch.compile")
         cols.insert(cols.index("env + SAS (fused)") + 1, "fused, compiled step")
+        cols.insert(cols.index("fused, training keys") + 1, "training keys, compiled step")
     cols += ["fused, time-first stack", "SAS math, plain loop"]
     if args.compile:
         cols.append("SAS math, plain loop, compiled")
