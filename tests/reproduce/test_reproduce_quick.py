@@ -153,21 +153,45 @@ def test_skip_train_rereports_the_same_runs(quick_study):
     assert [c["verdict"] for c in claims2] == [c["verdict"] for c in claims]
 
 
-def test_bad_arguments_exit_2_without_traceback(tmp_path):
-    for args, expected in [
-        (["--seeds", "0"], "--seeds"),
-        (["--name", "a/b"], "--name"),
-        (["--quick", "--frames", "10"], "--frames"),
-        (["--quick", "--out", str(tmp_path / "a,b")], "Hydra"),
-        (["--quick", "--out", str(tmp_path), "--skip-train"], "--name"),
-        (["--quick", "--out", str(tmp_path), "--name", "x", "--skip-train"], "no finished runs"),
-        (["--quick", "--regimes", "nope"], "--regimes"),
-        (["--quick", "--max-train-s", "0"], "--max-train-s"),
-        (["--quick", "--variants", "nope"], "variants"),
-    ]:
-        # Each case is rejected before any work, in seconds on a quiet machine; the bound only
-        # catches a case that starts a study by mistake, and is generous so that a loaded
-        # machine (the interpreter and torch import alone) cannot trip it (it did at 60 s).
-        res = _run(*args, timeout=300)
-        assert res.returncode == 2, args
-        assert expected in res.stderr and "Traceback" not in res.stderr, (args, res.stderr)
+BAD_ARGUMENTS = [
+    (["--seeds", "0"], "--seeds"),
+    (["--name", "a/b"], "--name"),
+    (["--quick", "--frames", "10"], "--frames"),
+    (["--quick", "--out", "{tmp}/a,b"], "Hydra"),
+    (["--quick", "--out", "{tmp}", "--skip-train"], "--name"),
+    (["--quick", "--out", "{tmp}", "--name", "x", "--skip-train"], "no finished runs"),
+    (["--quick", "--regimes", "nope"], "--regimes"),
+    (["--quick", "--max-train-s", "0"], "--max-train-s"),
+    (["--quick", "--variants", "nope"], "variants"),
+]
+
+
+def test_bad_arguments_exit_2_without_traceback(tmp_path, capsys, monkeypatch):
+    """Every refusal exits 2 with a one-line error before any work: the script itself in a
+    subprocess for one case (exit status and stderr as a user sees them), the same
+    ``main`` in this process for the rest (a subprocess costs the torch import, ~6 s
+    each)."""
+    from quadrl.apps.reproduce import study
+
+    real_run_study = study.run_study
+
+    def run_study(spec, skip_train, *rest):  # only a re-report may get this far, and fail
+        assert skip_train, "a refused command started the study"
+        return real_run_study(spec, skip_train, *rest)
+
+    monkeypatch.setattr(study, "run_study", run_study)
+    args, expected = BAD_ARGUMENTS[0]
+    # the bound only catches a case that starts a study by mistake; generous so that a
+    # loaded machine (the interpreter and torch import alone) cannot trip it
+    res = _run(*args, timeout=300)
+    assert res.returncode == 2, args
+    assert expected in res.stderr and "Traceback" not in res.stderr, (args, res.stderr)
+    for args, expected in BAD_ARGUMENTS:
+        argv = [a.replace("{tmp}", str(tmp_path)) for a in args]
+        try:
+            code = study.main(argv)
+        except SystemExit as err:  # argparse's own refusals
+            code = err.code
+        err_text = capsys.readouterr().err
+        assert code == 2, argv
+        assert expected in err_text, (argv, err_text)
