@@ -27,6 +27,7 @@ from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacem
 
 from benchmarks.peers.plain_ppo import PlainPPO
 from benchmarks.runs import compose_cfg
+from quadrl import keys
 from quadrl.config import TrainConfig, register_configs
 from quadrl.models import collection_policy
 from quadrl.training import loop
@@ -49,7 +50,7 @@ class QuadrlIteration:
             collection_policy(
                 self.learner.actor,
                 distribution_keys=stock,
-                per_dimension=stock or cfg.algo.loss == "dwc",
+                per_dimension=stock or keys.LOG_PROB_DIMS in loop.loss_keys(cfg.algo),
             ),
             frames_per_batch=fpb,
             total_frames=-1,

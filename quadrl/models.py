@@ -200,7 +200,8 @@ def collection_policy(
             merge, the batch). Only the :class:`GaussianSampler` path can leave them out;
             another actor writes them anyway.
         per_dimension: write ``"action_log_prob_dims"``. Only DWC reads them (plain
-            PPO's ratio is joint, Eq. 7): the loop passes ``algo.loss == "dwc"``. Needs
+            PPO's ratio is joint, Eq. 7): the loop passes whether its loss keys
+            (:func:`quadrl.training.loop.loss_keys`) hold them. Needs
             ``distribution_keys=False`` on the :class:`GaussianSampler` path.
     """
     head = gaussian_head(actor)

@@ -121,7 +121,11 @@ def train(
     loss_fn = torch.compile(loss_module) if cfg.compile else loss_module
     collector = Collector(
         env,
-        collection_policy(actor, distribution_keys=False, per_dimension=cfg.algo.loss == "dwc"),
+        collection_policy(
+            actor,
+            distribution_keys=False,
+            per_dimension=keys.LOG_PROB_DIMS in loss_keys(cfg.algo),  # DWC's ratios only
+        ),
         compile_policy=True if cfg.compile else None,
         frames_per_batch=fpb,
         total_frames=(n_iters - iteration) * fpb,
