@@ -29,6 +29,7 @@ from benchmarks.peers.plain_ppo import PlainPPO
 from benchmarks.runs import compose_cfg
 from quadrl import keys
 from quadrl.config import TrainConfig, register_configs
+from quadrl.envs.factory import collection_env
 from quadrl.models import collection_policy
 from quadrl.training import loop
 from quadrl.training.factory import build_learner
@@ -46,7 +47,7 @@ class QuadrlIteration:
         self.learner = build_learner(cfg, torch.device(cfg.device))
         fpb = cfg.collector.frames_per_batch
         collector = Collector(
-            self.learner.env,
+            self.learner.env if stock else collection_env(self.learner.env),
             collection_policy(
                 self.learner.actor,
                 distribution_keys=stock,

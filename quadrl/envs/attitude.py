@@ -8,9 +8,9 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import torch
-from tensordict import TensorDict, TensorDictBase
+from tensordict import TensorDict, TensorDictBase, unravel_key
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
-from torchrl.envs import EnvBase
+from torchrl.envs import EnvBase, RewardSum
 
 from quadrl import bounds, keys
 from quadrl.controllers.laws import PDGains, sas_throttle
@@ -263,6 +263,7 @@ class QuadrotorAttitudeEnv(EnvBase):
         self._make_specs()
         self._sas_gains: PDGains | None = None
         self._sas_lift: float | None = None
+        self._return_key: str | None = None  # fuse_reward_sum's "episode_reward"
         self._nonfinite: torch.Tensor | None = None
 
     # ------------------------------------------------------------------ setup helpers
@@ -353,10 +354,17 @@ class QuadrotorAttitudeEnv(EnvBase):
         return u.mul_(2.0).sub_(1.0).mul_(half_range)  # (2 u - 1) range, in place
 
     def _reset(self, tensordict: TensorDictBase | None, **kwargs) -> TensorDictBase:
-        n = self.num_envs
         mask = None
         if tensordict is not None and "_reset" in tensordict.keys():  # noqa: SIM118
-            mask = tensordict.get("_reset").reshape(n)
+            mask = tensordict.get("_reset").reshape(self.num_envs)
+        return self._fresh(mask)
+
+    def _fresh(self, mask: torch.Tensor | None) -> TensorDictBase:
+        """:meth:`_reset`'s output: fresh episodes for every env (the draws are made for
+        the whole batch whatever the mask, so the generator's stream does not depend on
+        which envs reset); ``mask`` ``(N,)`` (None: a full reset) selects whose randomised
+        parameters are redrawn and turns off the staggered start."""
+        n = self.num_envs
         if self.randomize:
             self._redraw(mask)
         if self.initial_attitude is not None:
@@ -383,10 +391,49 @@ class QuadrotorAttitudeEnv(EnvBase):
         out[keys.STEP_COUNT] = step_count
         if self.info_keys:
             out[keys.APPLIED_ACTION] = torch.zeros(n, 4, dtype=self.state_dtype, device=dev)
+        if self._return_key is not None:  # RewardSum's reset: a new episode's sum is 0
+            out[self._return_key] = torch.zeros(n, 1, dtype=self.state_dtype, device=dev)
         for key in ("done", "terminated", "truncated"):
             out[key] = torch.zeros(n, 1, dtype=torch.bool, device=dev)
         # every entry was built here with the env's batch size and device: no validation
         return TensorDict._new_unsafe(out, batch_size=self.batch_size, device=dev)
+
+    def maybe_reset(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """Reset the envs that are done in ``tensordict`` (a :func:`step_mdp` output), as
+        ``EnvBase.maybe_reset`` does, with the same result bit for bit (tested).
+
+        TorchRL's partial reset reads ``"done"``, resets the env (:meth:`_reset` with the
+        ``"_reset"`` mask), checks the fresh done flags, then merges the reset's output into
+        ``tensordict`` with ``TensorDict.where`` over the whole batch for every entry (an
+        entry the reset does not write, such as the policy's ``"action"``, becomes 0 in the
+        reset rows). Here the same fresh state (:meth:`_fresh`, the same draws) is merged
+        by copying only the reset rows into a copy of each entry. The tensors of
+        ``tensordict`` are not written: a collector still holds them as the step's
+        ``"next"``. TorchRL's own path runs whenever this env sits in a ``TransformedEnv``
+        (whose transforms take part in the reset).
+        """
+        done = tensordict.get("done", None)
+        if done is None or not bool(done.any()):  # EnvBase.any_done syncs on CUDA as well
+            return tensordict
+        mask = done.reshape(self.num_envs)
+        fresh = self._fresh(mask)
+        rows = mask.nonzero().squeeze(-1)
+        for key in list(tensordict.keys(True, True)):
+            value = tensordict.get(key)
+            new = fresh.get(key, None)
+            if new is None:  # TensorDict.where's pad=0, as TorchRL merges it
+                merged = value.clone().index_fill_(0, rows, 0)
+            else:  # torch.where's dtype: a float32 action and a float64 reset give float64
+                dtype = torch.promote_types(value.dtype, new.dtype)
+                merged = value.to(dtype, copy=True)
+                merged.index_copy_(0, rows, new.index_select(0, rows).to(dtype))
+            tensordict.set(key, merged)
+        for key in fresh.keys(True, True):
+            if key not in tensordict.keys(True, True):  # written in the reset rows only
+                new = fresh.get(key)
+                merged = torch.zeros_like(new).index_copy_(0, rows, new.index_select(0, rows))
+                tensordict.set(key, merged)
+        return tensordict
 
     def _observe(
         self,
@@ -464,6 +511,43 @@ class QuadrotorAttitudeEnv(EnvBase):
         if self._sas_gains is None:
             return None
         return self.total_lift if self._sas_lift is None else self._sas_lift
+
+    def fuse_reward_sum(self, transform: RewardSum) -> None:
+        """Sum each episode's reward inside this env's step and reset, as
+        ``TransformedEnv(env, transform)`` with TorchRL's :class:`RewardSum` would.
+
+        The step writes ``episode_reward = episode_reward + reward`` (the input's running
+        sum, 0.0 where it holds none) and a reset starts it at 0, in the reward's dtype:
+        RewardSum's numbers bit for bit (tested), on the env's own reward, as a RewardSum
+        placed before any transform that rescales the reward sees it. The entry joins the
+        observation and state specs as RewardSum adds it. What goes is the transform's
+        per-step dispatch, and with it, when no other transform is left, the
+        ``TransformedEnv`` around the env (:func:`quadrl.envs.factory.collection_env`).
+
+        Args:
+            transform: the RewardSum to absorb: one reward key, ``"reward"``.
+        """
+        if not isinstance(transform, RewardSum):
+            raise TypeError(f"fuse_reward_sum needs a RewardSum, got {type(transform).__name__}")
+        if [unravel_key(k) for k in transform.in_keys] != ["reward"]:
+            raise ValueError(
+                f"fuse_reward_sum sums this env's 'reward' only, got in_keys {transform.in_keys}"
+            )
+        if self._return_key is not None:
+            raise RuntimeError("this env already sums its episode rewards")
+        (out_key,) = (unravel_key(k) for k in transform.out_keys)
+        if not isinstance(out_key, str) or out_key in self.observation_spec.keys():  # noqa: SIM118
+            raise ValueError(f"fuse_reward_sum cannot write {out_key!r} in this env")
+        spec = self.full_reward_spec["reward"].clone()
+        observation, state = self.observation_spec.clone(), self.full_state_spec.clone()
+        observation[out_key], state[out_key] = spec, spec.clone()
+        self.observation_spec, self.state_spec = observation, state
+        self._return_key = out_key
+
+    @property
+    def fused_return_key(self) -> str | None:
+        """The entry holding the episode's reward sum (:meth:`fuse_reward_sum`), or None."""
+        return self._return_key
 
     @property
     def per_env_params(self) -> dict[str, torch.Tensor]:
@@ -703,6 +787,9 @@ class QuadrotorAttitudeEnv(EnvBase):
         if self.info_keys:
             out[keys.APPLIED_ACTION] = throttle
         out["reward"] = reward
+        if self._return_key is not None:  # RewardSum's step: the sum so far plus the reward
+            prev = tensordict.get(self._return_key, None)
+            out[self._return_key] = reward + 0.0 if prev is None else prev + reward
         out["done"] = terminated | truncated
         out["terminated"] = terminated
         out["truncated"] = truncated

@@ -11,7 +11,7 @@ import math
 from typing import Any
 
 import torch
-from torchrl.envs import CatFrames, Compose, RewardSum, TransformedEnv
+from torchrl.envs import CatFrames, Compose, EnvBase, RewardSum, TransformedEnv
 
 from quadrl import keys
 from quadrl.config import EnvConfig, ParamsConfig, SasConfig
@@ -125,7 +125,10 @@ def make_env(
     """Training/evaluation env: the bare env, the SAS transform if enabled (fused into the
     env step when ``sas_cfg.fused``: the same numbers, less per-step work), the observation
     history (``CatFrames`` of ``env.history`` frames) if asked for, a ``RewardSum`` that
-    writes ``"episode_reward"`` (of the raw reward), then, with ``normalize`` and as the config
+    writes ``"episode_reward"`` (of the raw reward; when it is the only transform, summed
+    inside the env step instead, the same numbers:
+    :meth:`~quadrl.envs.QuadrotorAttitudeEnv.fuse_reward_sum`), then, with ``normalize``
+    and as the config
     asks, observation normalisation and return scaling of the reward
     (:mod:`quadrl.transforms.normalization`; ``gamma`` is the tracked return's discount).
     Evaluation passes ``normalize=False``: the loaded policy normalises its own input."""
@@ -147,4 +150,22 @@ def make_env(
         transforms += observation_normalization(env_cfg.obs_norm_clip)
     if normalize and env_cfg.reward_scaling:
         transforms.append(ReturnScaling(base.num_envs, gamma, env_cfg.reward_scaling_clip))
+    if len(transforms) == 1 and isinstance(transforms[0], RewardSum):
+        # alone in the chain (the default training env): summed inside the env step, the
+        # same numbers; with other transforms it stays where it is, so the transforms'
+        # state_dict (checkpoints) keeps its layout
+        base.fuse_reward_sum(transforms.pop())
     return TransformedEnv(base, Compose(*transforms))
+
+
+def collection_env(env: TransformedEnv) -> EnvBase:
+    """The env a collector steps for :func:`make_env`'s ``env``: its base env itself when
+    no transform is left around it (the SAS law and the reward sum fused into the step:
+    the default training env), else ``env``.
+
+    The same batches bit for bit (tested): an empty ``Compose`` changes no number, and the
+    bare env skips ``TransformedEnv``'s per-step dispatch and resets through its own
+    :meth:`~quadrl.envs.QuadrotorAttitudeEnv.maybe_reset`. ``env`` stays the object that
+    owns the transforms' state (checkpoints, evaluation).
+    """
+    return env.base_env if len(env.transform) == 0 else env

@@ -26,6 +26,7 @@ from tqdm.auto import tqdm
 
 from quadrl import keys
 from quadrl.config import AlgoConfig, ConfigError, TrainConfig
+from quadrl.envs.factory import collection_env
 from quadrl.errors import CheckpointError
 from quadrl.models import collection_policy
 from quadrl.objectives import LOSS_KEYS, BatchReuseBuffer, ReuseSampler
@@ -120,7 +121,7 @@ def train(
     # Collector's own option, the policy; measured slower on CPU (docs/benchmarks.md)
     loss_fn = torch.compile(loss_module) if cfg.compile else loss_module
     collector = Collector(
-        env,
+        collection_env(env),  # the bare env when every transform is fused into its step
         collection_policy(
             actor,
             distribution_keys=False,

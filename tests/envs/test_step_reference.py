@@ -7,7 +7,8 @@ same actions, must be equal in every bit of every entry (``-0.0`` against ``0.0`
 included), through partial resets, staggered starts, randomised airframes, the fused SAS
 law and the non-ideal models. With ``info_keys=False`` the batch lacks exactly
 ``"arm_length"``, ``"applied_action"`` and, with a fixed target, ``"desired_attitude"``,
-and every other entry is the same.
+and every other entry is the same. The last section holds the bare env (the reward sum
+fused, its own partial reset) to TorchRL's ``RewardSum`` transform and partial reset.
 """
 
 from __future__ import annotations
@@ -376,15 +377,17 @@ def test_the_comparison_catches_a_one_ulp_change():
 
 # ---------------------------------------------------------------- the training collector
 def _training_batches(algo: str, reference: bool) -> list:
-    """Two batches of the training collector (``build_learner``'s env and collection
-    policy, the loop's collector options), seed 0; ``reference``: the same chain with the
-    base env's step, reset and dynamics those of :class:`ReferenceEnv` and every key on."""
+    """Two batches of the training collector (``build_learner``'s env as the loop steps
+    it, the bare env with the reward sum fused and its own partial reset; the collection
+    policy; the loop's collector options), seed 0; ``reference``: the chain as it was, the
+    base env's step, reset and dynamics those of :class:`ReferenceEnv`, every key on, in a
+    ``TransformedEnv`` with TorchRL's ``RewardSum`` (so TorchRL's partial reset)."""
     from pathlib import Path
 
     from hydra import compose, initialize_config_dir
 
     from quadrl.config import register_configs
-    from quadrl.envs.factory import make_env
+    from quadrl.envs.factory import collection_env, make_env
     from quadrl.models import collection_policy
     from quadrl.training import loop
     from quadrl.training.factory import build_learner
@@ -397,9 +400,13 @@ def _training_batches(algo: str, reference: bool) -> list:
         cfg, _, _ = prepare(compose("config", overrides=overrides))
     torch.manual_seed(cfg.seed)
     learner = build_learner(cfg, torch.device("cpu"))
-    env = learner.env
-    if reference:
-        env = make_env(cfg.env, cfg.sas, "cpu", seed=cfg.seed, gamma=cfg.algo.gamma)
+    env = collection_env(learner.env)  # as the loop steps it: the bare env
+    assert env is learner.env.base_env
+    if reference:  # then: TorchRL's RewardSum transform and TorchRL's partial reset
+        env = make_env(
+            cfg.env, cfg.sas, "cpu", seed=cfg.seed, gamma=cfg.algo.gamma, track_returns=False
+        )
+        env.append_transform(RewardSum())
         env.base_env.__class__ = ReferenceEnv
         env.base_env._refresh_coefficients()  # Python-float coefficients, as then
     torch.manual_seed(1)  # the policy's draws
@@ -426,3 +433,137 @@ def test_the_training_collector_collects_the_reference_batches(algo):
     assert sum(int(b["next", "done"].sum()) for b in ref) > 0
     for a, b in zip(new, ref, strict=True):
         assert_bitwise_equal(a, b, leave_out=(*INFO, keys.DESIRED_ATTITUDE))
+
+
+# ------------------------------------- the fused reward sum and partial reset, vs TorchRL's
+def collect_bare(n: int, steps: int, sas: bool, batches: int = 2, **kwargs) -> list:
+    """:func:`collect`'s chain with RewardSum fused into the env and no TransformedEnv:
+    the collector steps the bare env, which resets through its own ``maybe_reset``."""
+    env = QuadrotorAttitudeEnv(n, seed=3, **kwargs)
+    if sas:
+        env.fuse_sas(StabilityAugmentationTransform("param_iii"))
+    env.fuse_reward_sum(RewardSum())
+    low, high = (-0.5, 0.5) if sas else (-0.2, 1.2)
+    collector = Collector(
+        env,
+        RandomActions(n, low, high),
+        frames_per_batch=n * steps,
+        total_frames=n * steps * batches,
+        split_trajs=False,
+        track_traj_ids=False,
+    )
+    out = [b.clone() for b in collector]
+    collector.shutdown()
+    return out
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_fused_reward_sum_and_own_reset_equal_torchrl_bit_for_bit(name):
+    """The bare env (RewardSum fused, :meth:`QuadrotorAttitudeEnv.maybe_reset`) collects
+    the batches of ``TransformedEnv(env, RewardSum())`` (TorchRL's transform and reset)."""
+    kwargs, sas = _kwargs(name)
+    bare = collect_bare(64, 20, sas, **kwargs)
+    torchrl = collect(QuadrotorAttitudeEnv, 64, 20, sas, **kwargs)
+    resets = sum(int(b["next", "done"].sum()) for b in torchrl)
+    assert resets > 0
+    for a, b in zip(bare, torchrl, strict=True):
+        assert_bitwise_equal(a, b)
+    returns = torchrl[-1]["next", "episode_reward"]
+    assert bool((returns != 0).any()) and bool((returns != torchrl[-1]["next", "reward"]).any())
+
+
+def _done_step(name: str, n: int = 32):
+    """An env (reward sum fused) and a ``step_mdp`` output with some envs done and an
+    ``"action"`` the reset does not write."""
+    kwargs, sas = _kwargs(name)
+    env = QuadrotorAttitudeEnv(n, seed=5, **kwargs)
+    if sas:
+        env.fuse_sas(StabilityAugmentationTransform("param_iii"))
+    env.fuse_reward_sum(RewardSum())
+    policy = RandomActions(n, -0.5, 0.5) if sas else RandomActions(n, -0.2, 1.2)
+    td = env.reset()
+    for _ in range(300):
+        out, td = env.step_and_maybe_reset(policy(td))
+        done = out["next", "done"]
+        if 0 < int(done.sum()) < n:
+            return env, env._step_mdp(out)
+    raise AssertionError("no partial done in 300 steps")
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_own_maybe_reset_equals_envbase_maybe_reset(name):
+    """The env's ``maybe_reset`` against ``EnvBase.maybe_reset`` on the same step_mdp
+    output and generator state: every entry bit for bit, the reset rows of the entries
+    the reset does not write (the action) zeroed as TorchRL pads them, and the input's
+    tensors untouched (a collector still holds them as the step's ``"next"``)."""
+    from torchrl.envs import EnvBase
+
+    env, td = _done_step(name)
+    before = {k: v.clone() for k, v in td.items(True, True)}
+    state = env._generator.get_state()
+    params = {k: v.clone() for k, v in env._param_tensors.items()}
+    ours = env.maybe_reset(td.clone(False))
+    env._generator.set_state(state)
+    env._param_tensors.update({k: v.clone() for k, v in params.items()})
+    env._refresh_coefficients()
+    theirs = EnvBase.maybe_reset(env, td.clone(False))
+    assert_bitwise_equal(ours, theirs)
+    for k, v in before.items():
+        assert torch.equal(bits(td.get(k)), bits(v)), k
+    done = before["done"].squeeze(-1)
+    assert bool((ours["action"][done] == 0).all()) and bool((ours["action"][~done] != 0).any())
+    assert not bool(ours["done"].any())
+    assert bool((ours["episode_reward"][done] == 0).all())
+    assert torch.equal(ours["episode_reward"][~done], before["episode_reward"][~done])
+
+
+def test_maybe_reset_without_done_returns_the_input():
+    env = QuadrotorAttitudeEnv(8, seed=0)
+    td = env.reset()
+    assert env.maybe_reset(td) is td
+
+
+def test_fuse_reward_sum_refuses_what_it_cannot_absorb():
+    env = QuadrotorAttitudeEnv(4, seed=0)
+    with pytest.raises(TypeError, match="needs a RewardSum"):
+        env.fuse_reward_sum(StabilityAugmentationTransform("param_iii"))
+    with pytest.raises(ValueError, match="'reward' only"):
+        env.fuse_reward_sum(RewardSum(in_keys=["other"], out_keys=["other_sum"]))
+    with pytest.raises(ValueError, match="cannot write"):
+        env.fuse_reward_sum(RewardSum(in_keys=["reward"], out_keys=[keys.ATTITUDE]))
+    env.fuse_reward_sum(RewardSum(in_keys=["reward"], out_keys=["ret"]))
+    assert env.fused_return_key == "ret" and "ret" in env.full_state_spec.keys()  # noqa: SIM118
+    with pytest.raises(RuntimeError, match="already sums"):
+        env.fuse_reward_sum(RewardSum())
+
+
+def test_a_tensordict_without_the_sum_starts_it_at_the_reward():
+    """RewardSum reads a missing running sum as 0.0; so does the fused step."""
+    env = QuadrotorAttitudeEnv(8, seed=0)
+    env.fuse_reward_sum(RewardSum())
+    ref = TransformedEnv(QuadrotorAttitudeEnv(8, seed=0), RewardSum())
+    action = torch.full((8, 4), 0.5)
+    a = env.step(env.reset().exclude("episode_reward").set("action", action))
+    b = ref.step(ref.reset().exclude("episode_reward").set("action", action))
+    assert_bitwise_equal(a, b)
+
+
+def test_collection_env_is_the_bare_env_only_when_no_transform_is_left():
+    from quadrl.config import EnvConfig, SasConfig
+    from quadrl.controllers.laws import get_preset
+    from quadrl.envs.factory import collection_env, make_env
+
+    g = get_preset("param_iii")
+    sas = SasConfig(name="param_iii", k_p=list(g.k_p), k_d=list(g.k_d))
+    for sas_cfg in (SasConfig(), sas):
+        default = make_env(EnvConfig(num_envs=4), sas_cfg, seed=0)
+        assert collection_env(default) is default.base_env
+        assert default.base_env.fused_return_key == "episode_reward"
+    unfused = make_env(EnvConfig(num_envs=4), SasConfig(**{**vars(sas), "fused": False}), seed=0)
+    assert collection_env(unfused) is unfused
+    history = make_env(EnvConfig(num_envs=4, history=3), sas, seed=0)
+    assert collection_env(history) is history
+    assert history.base_env.fused_return_key is None  # RewardSum stays in its chain
+    assert isinstance(history.transform[-1], RewardSum)
+    untracked = make_env(EnvConfig(num_envs=4), sas, seed=0, track_returns=False)
+    assert untracked.base_env.fused_return_key is None
