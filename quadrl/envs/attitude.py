@@ -357,10 +357,13 @@ class QuadrotorAttitudeEnv(EnvBase):
         mask = None
         if tensordict is not None and "_reset" in tensordict.keys():  # noqa: SIM118
             mask = tensordict.get("_reset").reshape(self.num_envs)
-        return self._fresh(mask)
+        # every entry was built with the env's batch size and device: no validation
+        return TensorDict._new_unsafe(
+            self._fresh(mask), batch_size=self.batch_size, device=self.device
+        )
 
-    def _fresh(self, mask: torch.Tensor | None) -> TensorDictBase:
-        """:meth:`_reset`'s output: fresh episodes for every env (the draws are made for
+    def _fresh(self, mask: torch.Tensor | None) -> dict[Any, Any]:
+        """:meth:`_reset`'s entries: fresh episodes for every env (the draws are made for
         the whole batch whatever the mask, so the generator's stream does not depend on
         which envs reset); ``mask`` ``(N,)`` (None: a full reset) selects whose randomised
         parameters are redrawn and turns off the staggered start."""
@@ -395,45 +398,54 @@ class QuadrotorAttitudeEnv(EnvBase):
             out[self._return_key] = torch.zeros(n, 1, dtype=self.state_dtype, device=dev)
         for key in ("done", "terminated", "truncated"):
             out[key] = torch.zeros(n, 1, dtype=torch.bool, device=dev)
-        # every entry was built here with the env's batch size and device: no validation
-        return TensorDict._new_unsafe(out, batch_size=self.batch_size, device=dev)
+        return out
 
     def maybe_reset(self, tensordict: TensorDictBase) -> TensorDictBase:
         """Reset the envs that are done in ``tensordict`` (a :func:`step_mdp` output), as
         ``EnvBase.maybe_reset`` does, with the same result bit for bit (tested).
 
         TorchRL's partial reset reads ``"done"``, resets the env (:meth:`_reset` with the
-        ``"_reset"`` mask), checks the fresh done flags, then merges the reset's output into
-        ``tensordict`` with ``TensorDict.where`` over the whole batch for every entry (an
-        entry the reset does not write, such as the policy's ``"action"``, becomes 0 in the
-        reset rows). Here the same fresh state (:meth:`_fresh`, the same draws) is merged
-        by copying only the reset rows into a copy of each entry. The tensors of
-        ``tensordict`` are not written: a collector still holds them as the step's
-        ``"next"``. TorchRL's own path runs whenever this env sits in a ``TransformedEnv``
-        (whose transforms take part in the reset).
+        ``"_reset"`` mask), checks the fresh done flags and merges the reset's output into
+        ``tensordict`` entry by entry with ``torch.where`` (an entry the reset does not
+        write, such as the policy's ``"action"``, becomes 0 in the reset rows), through a
+        chain of generic calls around those ops. Here the same fresh state
+        (:meth:`_fresh`, the same draws) is merged with the same ``torch.where`` per entry
+        into a new tensordict; the input's tensors are not written (a collector still holds
+        them as the step's ``"next"``). A tensordict with nested entries takes TorchRL's
+        path, as does this env inside a ``TransformedEnv`` (whose transforms reset too).
         """
         done = tensordict.get("done", None)
         if done is None or not bool(done.any()):  # EnvBase.any_done syncs on CUDA as well
             return tensordict
-        mask = done.reshape(self.num_envs)
-        fresh = self._fresh(mask)
-        rows = mask.nonzero().squeeze(-1)
-        for key in list(tensordict.keys(True, True)):
-            value = tensordict.get(key)
+        entries = [(k, v) for k, v in tensordict.items() if isinstance(v, torch.Tensor)]
+        if len(entries) != len(tensordict.keys()):
+            return super().maybe_reset(tensordict)
+        n = self.num_envs
+        reset = done.reshape(n)
+        fresh = self._fresh(reset)
+        keep = ~reset
+        shaped: dict[int, tuple[torch.Tensor, torch.Tensor]] = {}  # by an entry's ndim
+
+        def masks(ndim: int) -> tuple[torch.Tensor, torch.Tensor]:
+            if ndim not in shaped:
+                shape = (n,) + (1,) * (ndim - 1)
+                shaped[ndim] = keep.reshape(shape), reset.reshape(shape)
+            return shaped[ndim]
+
+        out: dict[Any, Any] = {}
+        for key, value in entries:
             new = fresh.get(key, None)
-            if new is None:  # TensorDict.where's pad=0, as TorchRL merges it
-                merged = value.clone().index_fill_(0, rows, 0)
-            else:  # torch.where's dtype: a float32 action and a float64 reset give float64
-                dtype = torch.promote_types(value.dtype, new.dtype)
-                merged = value.to(dtype, copy=True)
-                merged.index_copy_(0, rows, new.index_select(0, rows).to(dtype))
-            tensordict.set(key, merged)
-        for key in fresh.keys(True, True):
-            if key not in tensordict.keys(True, True):  # written in the reset rows only
-                new = fresh.get(key)
-                merged = torch.zeros_like(new).index_copy_(0, rows, new.index_select(0, rows))
-                tensordict.set(key, merged)
-        return tensordict
+            kept, reset_rows = masks(value.ndim)
+            # TensorDict.where(~reset, other=fresh, pad=0): the op TorchRL merges with
+            out[key] = (
+                value.masked_fill(reset_rows, 0) if new is None else torch.where(kept, value, new)
+            )
+        for key, new in fresh.items():
+            if key not in out:  # only in the reset's output: there in the reset rows only
+                out[key] = new.masked_fill(masks(new.ndim)[0], 0)
+        return TensorDict._new_unsafe(
+            out, batch_size=tensordict.batch_size, device=tensordict.device
+        )
 
     def _observe(
         self,

@@ -567,3 +567,18 @@ def test_collection_env_is_the_bare_env_only_when_no_transform_is_left():
     assert isinstance(history.transform[-1], RewardSum)
     untracked = make_env(EnvConfig(num_envs=4), sas, seed=0, track_returns=False)
     assert untracked.base_env.fused_return_key is None
+
+
+def test_maybe_reset_with_a_nested_entry_takes_torchrl_path():
+    """A nested entry (a collector's ``("collector", "traj_ids")``) goes through
+    ``EnvBase.maybe_reset``: the same result as calling it."""
+    from torchrl.envs import EnvBase
+
+    env, td = _done_step("paper, stagger, SAS")
+    td.set(("collector", "traj_ids"), torch.arange(td.shape[0]))
+    state = env._generator.get_state()
+    ours = env.maybe_reset(td.clone())
+    env._generator.set_state(state)
+    theirs = EnvBase.maybe_reset(env, td.clone())
+    assert_bitwise_equal(ours, theirs)
+    assert ("collector", "traj_ids") in ours.keys(True, True)
