@@ -128,8 +128,7 @@ def make_env(
     writes ``"episode_reward"`` (of the raw reward; when it is the only transform, summed
     inside the env step instead, the same numbers:
     :meth:`~quadrl.envs.QuadrotorAttitudeEnv.fuse_reward_sum`), then, with ``normalize``
-    and as the config
-    asks, observation normalisation and return scaling of the reward
+    and as the config asks, observation normalisation and return scaling of the reward
     (:mod:`quadrl.transforms.normalization`; ``gamma`` is the tracked return's discount).
     Evaluation passes ``normalize=False``: the loaded policy normalises its own input."""
     base = make_base_env(env_cfg, device, seed, **kwargs)
@@ -168,4 +167,5 @@ def collection_env(env: TransformedEnv) -> EnvBase:
     :meth:`~quadrl.envs.QuadrotorAttitudeEnv.maybe_reset`. ``env`` stays the object that
     owns the transforms' state (checkpoints, evaluation).
     """
-    return env.base_env if len(env.transform) == 0 else env
+    empty = isinstance(env.transform, Compose) and len(env.transform) == 0
+    return env.base_env if empty else env

@@ -567,6 +567,8 @@ def test_collection_env_is_the_bare_env_only_when_no_transform_is_left():
     assert isinstance(history.transform[-1], RewardSum)
     untracked = make_env(EnvConfig(num_envs=4), sas, seed=0, track_returns=False)
     assert untracked.base_env.fused_return_key is None
+    single = TransformedEnv(QuadrotorAttitudeEnv(4, seed=0), RewardSum())  # not a Compose
+    assert collection_env(single) is single
 
 
 def test_maybe_reset_with_a_nested_entry_takes_torchrl_path():
