@@ -238,9 +238,15 @@ def collect(
         env.fuse_sas(StabilityAugmentationTransform("param_iii"))
     elif sas:
         transforms.insert(0, StabilityAugmentationTransform("param_iii"))
+    return _random_batches(TransformedEnv(env, Compose(*transforms)), n, steps, sas, batches)
+
+
+def _random_batches(env, n: int, steps: int, sas: bool, batches: int) -> list:
+    """``batches`` collected batches of ``steps`` steps of :class:`RandomActions` (residuals
+    in +-0.5 with the SAS, throttles in [-0.2, 1.2] without)."""
     low, high = (-0.5, 0.5) if sas else (-0.2, 1.2)
     collector = Collector(
-        TransformedEnv(env, Compose(*transforms)),
+        env,
         RandomActions(n, low, high),
         frames_per_batch=n * steps,
         total_frames=n * steps * batches,
@@ -443,18 +449,7 @@ def collect_bare(n: int, steps: int, sas: bool, batches: int = 2, **kwargs) -> l
     if sas:
         env.fuse_sas(StabilityAugmentationTransform("param_iii"))
     env.fuse_reward_sum(RewardSum())
-    low, high = (-0.5, 0.5) if sas else (-0.2, 1.2)
-    collector = Collector(
-        env,
-        RandomActions(n, low, high),
-        frames_per_batch=n * steps,
-        total_frames=n * steps * batches,
-        split_trajs=False,
-        track_traj_ids=False,
-    )
-    out = [b.clone() for b in collector]
-    collector.shutdown()
-    return out
+    return _random_batches(env, n, steps, sas, batches)
 
 
 @pytest.mark.parametrize("name", list(CASES))
