@@ -264,6 +264,8 @@ class QuadrotorAttitudeEnv(EnvBase):
         self._sas_gains: PDGains | None = None
         self._sas_lift: float | None = None
         self._return_key: str | None = None  # fuse_reward_sum's "episode_reward"
+        # maybe_reset reads the done flags on the host only on the CPU (no sync on CUDA)
+        self._host_done_check = self.device.type == "cpu"
         self._nonfinite: torch.Tensor | None = None
 
     # ------------------------------------------------------------------ setup helpers
@@ -413,9 +415,18 @@ class QuadrotorAttitudeEnv(EnvBase):
         into a new tensordict; the input's tensors are not written (a collector still holds
         them as the step's ``"next"``). A tensordict with nested entries takes TorchRL's
         path, as does this env inside a ``TransformedEnv`` (whose transforms reset too).
+
+        Off the CPU the done flags are not read on the host (``EnvBase.any_done`` is a
+        host sync per step): the fresh state is drawn and merged at every step, a no-op
+        merge where no env is done. The numbers are those of the host-checked path at the
+        steps with a done env, but the generator then advances at every step, so a CUDA
+        run draws another (equally distributed) stream than TorchRL's reset would.
+        Randomised airframes still read their redrawn values on the host.
         """
         done = tensordict.get("done", None)
-        if done is None or not bool(done.any()):  # EnvBase.any_done syncs on CUDA as well
+        if done is None:
+            return tensordict
+        if self._host_done_check and not bool(done.any()):
             return tensordict
         entries = [(k, v) for k, v in tensordict.items() if isinstance(v, torch.Tensor)]
         if len(entries) != len(tensordict.keys()):

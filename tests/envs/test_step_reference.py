@@ -579,3 +579,30 @@ def test_maybe_reset_with_a_nested_entry_takes_torchrl_path():
     theirs = EnvBase.maybe_reset(env, td.clone())
     assert_bitwise_equal(ours, theirs)
     assert ("collector", "traj_ids") in ours.keys(True, True)
+
+
+@pytest.mark.parametrize("name", ["paper, stagger, SAS", "non-ideal, penalties, observed action"])
+def test_maybe_reset_without_the_host_check_reads_nothing_on_the_host(name, monkeypatch):
+    """The CUDA path (``_host_done_check`` off, forced here on the CPU): at a step with a
+    done env the same result as the host-checked path (same generator state); at a step
+    without one the input's values; and no tensor is read on the host (``bool``, ``item``,
+    ``tolist`` would be a device sync on CUDA)."""
+    env, td = _done_step(name)
+    state = env._generator.get_state()
+    checked = env.maybe_reset(td.clone(False))
+    env._generator.set_state(state)
+    env._host_done_check = False
+
+    def host_read(*args, **kwargs):
+        raise AssertionError("a tensor was read on the host")
+
+    with monkeypatch.context() as m:
+        for attr in ("__bool__", "item", "tolist"):
+            m.setattr(torch.Tensor, attr, host_read)
+        unchecked = env.maybe_reset(td.clone(False))
+        quiet = td.clone(False).set("done", torch.zeros_like(td["done"]))
+        quiet.set("terminated", torch.zeros_like(td["done"]))
+        quiet.set("truncated", torch.zeros_like(td["done"]))
+        same = env.maybe_reset(quiet)
+    assert_bitwise_equal(unchecked, checked)
+    assert_bitwise_equal(same, quiet)

@@ -10,7 +10,7 @@ import torch
 from tensordict.nn import set_interaction_type
 from torchrl.envs.utils import ExplorationType
 
-from quadrl.envs.factory import make_env
+from quadrl.envs.factory import collection_env, make_env
 from quadrl.models import build_actor, build_critic, collection_policy
 from quadrl.training.factory import make_loss
 from quadrl.training.loop import train
@@ -36,8 +36,11 @@ def test_no_host_sync_in_env_step_policy_and_minibatch_update(cuda_device, compo
     policy = collection_policy(actor)
     optim = torch.optim.Adam(loss_module.parameters(), lr=1e-4)
     base = env.base_env
+    bare = collection_env(env)  # what the training collector steps
+    assert bare is base
     with torch.no_grad(), set_interaction_type(ExplorationType.RANDOM):
         td = policy(env.reset())
+        carrier = bare.reset()  # TorchRL's reset checks its done flags on the host
         batch = env.rollout(8, policy, break_when_any_done=False).reshape(-1)
     batch.set("advantage", torch.randn(batch.shape[0], 1, device=cuda_device))
     batch.set("value_target", torch.randn(batch.shape[0], 1, device=cuda_device))
@@ -48,6 +51,8 @@ def test_no_host_sync_in_env_step_policy_and_minibatch_update(cuda_device, compo
             for _ in range(3):  # quadrl's per-step work: policy, fused SAS law, physics
                 td = policy(td)
                 td = base._step(td).update(td.select("action"))
+            for _ in range(3):  # and TorchRL's step around it, with quadrl's reset merge
+                _, carrier = bare.step_and_maybe_reset(policy(carrier))
         out = loss_module(batch)  # one minibatch: loss, backward, clip, Adam
         total = sum(v for k, v in out.items() if k.startswith("loss_"))
         optim.zero_grad(set_to_none=True)
