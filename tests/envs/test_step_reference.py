@@ -581,7 +581,9 @@ def test_maybe_reset_with_a_nested_entry_takes_torchrl_path():
     assert ("collector", "traj_ids") in ours.keys(True, True)
 
 
-@pytest.mark.parametrize("name", ["paper, stagger, SAS", "non-ideal, penalties, observed action"])
+@pytest.mark.parametrize(
+    "name", ["paper, stagger, SAS", "paper, throttles", "non-ideal, penalties, observed action"]
+)
 def test_maybe_reset_without_the_host_check_reads_nothing_on_the_host(name, monkeypatch):
     """The CUDA path (``_host_done_check`` off, forced here on the CPU): at a step with a
     done env the same result as the host-checked path (same generator state); at a step
@@ -606,3 +608,18 @@ def test_maybe_reset_without_the_host_check_reads_nothing_on_the_host(name, monk
         same = env.maybe_reset(quiet)
     assert_bitwise_equal(unchecked, checked)
     assert_bitwise_equal(same, quiet)
+
+
+def test_a_randomised_airframe_still_reads_its_redraw_on_the_host(monkeypatch):
+    """What the README says of the CUDA path: the redraw of randomised parameters at a
+    reset validates them on the host (the parameters' checks)."""
+    env, td = _done_step("randomised airframe, targets")
+    env._host_done_check = False
+
+    def host_read(*args, **kwargs):
+        raise AssertionError("a tensor was read on the host")
+
+    with monkeypatch.context() as m:
+        m.setattr(torch.Tensor, "__bool__", host_read)
+        with pytest.raises(AssertionError, match="read on the host"):
+            env.maybe_reset(td.clone(False))
