@@ -20,12 +20,15 @@ def test_ppo_dwc_through_ppotrainer_reaches_the_benchmark_threshold(train_cfg):
         from benchmarks import runs, threshold
     finally:
         sys.path.remove(str(ROOT))
-    # the benchmark's settings: conf defaults, learning-rate decay over its SCHEDULE
+    # the benchmark's settings: conf defaults, learning-rate decay over its SCHEDULE,
+    # rounded up to whole iterations as benchmarks.runs.compose_cfg does (the schema
+    # refuses a budget that is not a multiple of the batch)
+    fpb = 32768
     cfg, _ = train_cfg(
         "algo=ppo_dwc",
         "env.num_envs=1024",
-        "collector.frames_per_batch=32768",
-        f"collector.total_frames={runs.SCHEDULE}",
+        f"collector.frames_per_batch={fpb}",
+        f"collector.total_frames={-(-runs.SCHEDULE // fpb) * fpb}",
         "checkpoint.every_iters=1000000",
     )
     evaluator = threshold.Evaluator(cfg)
