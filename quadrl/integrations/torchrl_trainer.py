@@ -43,6 +43,7 @@ from torchrl.trainers.algorithms import PPOTrainer
 from torchrl.weight_update import NoWeightSyncScheme
 
 from quadrl.config import ConfigError, TrainConfig
+from quadrl.envs.factory import collection_env
 from quadrl.models import collection_policy
 from quadrl.objectives import LOSS_KEYS
 from quadrl.training.episodes import EpisodeWindow
@@ -259,17 +260,23 @@ class ExactResumeState(TrainerHookBase):
 
     Args:
         collector: the trainer's :class:`~torchrl.collectors.Collector` over a
-            ``TransformedEnv`` of :class:`~quadrl.envs.QuadrotorAttitudeEnv`; ``None``:
-            the trainer's, at registration.
+            :class:`~quadrl.envs.QuadrotorAttitudeEnv` or a ``TransformedEnv`` of one;
+            ``None``: the trainer's, at registration.
     """
 
     def __init__(self, collector: Collector | None = None) -> None:
         self.collector: Any = collector
 
+    def _env(self) -> Any:
+        """The collector's :class:`~quadrl.envs.QuadrotorAttitudeEnv`: its env, or the base
+        env of its ``TransformedEnv``."""
+        env = self.collector.env
+        return getattr(env, "base_env", env)
+
     def state_dict(self) -> dict[str, Any]:
         return {
             "carrier": collector_carrier(self.collector).clone(),
-            "env": self.collector.env.base_env.state_dict(),
+            "env": self._env().state_dict(),
         }
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
@@ -277,7 +284,7 @@ class ExactResumeState(TrainerHookBase):
         env = state_dict.get("env")
         if env is None:  # written before the env had a state_dict
             env = {"params": state_dict["env_params"], "generator": state_dict["env_rng"]}
-        self.collector.env.base_env.load_state_dict(env)
+        self._env().load_state_dict(env)
 
     def register(self, trainer: Trainer, name: str = "quadrl_streams") -> None:
         if self.collector is None:
@@ -420,7 +427,7 @@ def make_ppo_trainer(
         # the same expression as quadrl's loop: lr * (1 - iteration / n_iters)
         scheduler = torch.optim.lr_scheduler.LambdaLR(optim, lambda it: 1.0 - it / n_iters)
     collector = Collector(
-        env,
+        collection_env(env),  # the bare env when every transform is fused, as in the loop
         collection_policy(actor),
         frames_per_batch=fpb,
         total_frames=n_iters * fpb,

@@ -7,6 +7,7 @@ import pytest
 import torch
 from torchrl.trainers.algorithms import PPOTrainer
 
+from quadrl.envs import QuadrotorAttitudeEnv
 from quadrl.integrations.torchrl_trainer import AlphaISUpdate, make_ppo_trainer
 from quadrl.objectives import DimensionWiseClipPPOLoss
 from quadrl.training.loop import train
@@ -192,7 +193,8 @@ def test_exact_resume_state_reads_its_previous_layout(train_cfg):
     trainer = make_ppo_trainer(cfg)
     hook = trainer._modules["quadrl_streams"]
     saved = hook.state_dict()
-    base = trainer.collector.env.base_env
+    base = trainer.collector.env  # the bare env: the reward sum fused, no transform left
+    assert isinstance(base, QuadrotorAttitudeEnv)
     base.reset()  # new draws: the generator and the arm lengths move on
     assert not torch.equal(base.state_dict()["generator"], saved["env"]["generator"])
     env = saved["env"]
