@@ -195,3 +195,4 @@ def test_bad_arguments_exit_2_without_traceback(tmp_path, capsys, monkeypatch):
         err_text = capsys.readouterr().err
         assert code == 2, argv
         assert expected in err_text, (argv, err_text)
+    assert list(tmp_path.iterdir()) == [], "a refused command left files behind"

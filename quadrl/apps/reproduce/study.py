@@ -72,17 +72,24 @@ def run_study(
             evaluate.
     """
     started = dt.datetime.now().astimezone()
+    subs = spec.sub_specs()
+    # refused before anything is written: a refused command leaves no empty study dir
+    if skip_train:
+        if not any(r.ok for sub in subs for r in discover_runs(sub.runs_dir)):
+            raise StudyError(f"--skip-train: no finished runs under {spec.study_dir}")
+    elif not resume_train and any(discover_runs(sub.runs_dir) for sub in subs):
+        raise StudyError(
+            f"{spec.study_dir} already holds runs: re-report them with --skip-train, or "
+            "choose another --name (or remove that dir)"
+        )
     spec.study_dir.mkdir(parents=True, exist_ok=True)
     meta_path = spec.study_dir / "study.json"
     prev = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
     phases: dict[str, Any] = {}
     load_start = _load()
     sweeps: list[dict[str, Any]] = []
-    subs = spec.sub_specs()
     t_all = time.perf_counter()
     if skip_train:
-        if not any(r.ok for sub in subs for r in discover_runs(sub.runs_dir)):
-            raise StudyError(f"--skip-train: no finished runs under {spec.study_dir}")
         earlier = prev.get("phases", {}).get("train")
         phases["train"] = (
             f"skipped (earlier: {earlier:.0f} s)" if isinstance(earlier, int | float) else "skipped"
@@ -92,11 +99,6 @@ def run_study(
             portable(shlex.join(c), spec.study_dir) for c in sweep_commands(spec)
         ]
     else:
-        if not resume_train and any(discover_runs(sub.runs_dir) for sub in subs):
-            raise StudyError(
-                f"{spec.study_dir} already holds runs: re-report them with --skip-train, or "
-                "choose another --name (or remove that dir)"
-            )
         t0 = time.perf_counter()
         outcomes = run_sweeps(spec, max_train_s=max_train_s, resume=resume_train)
         phases["train"] = time.perf_counter() - t0
