@@ -88,6 +88,7 @@ PLOT = ("tests/plotting/test_plotting.py", "tests/plotting/test_plotted_data.py"
 
 M = "quadrl/dynamics/model.py"
 E = "quadrl/envs/attitude.py"
+PEN = "quadrl/envs/penalty.py"
 T = "quadrl/transforms/sas.py"
 LAWS = "quadrl/controllers/laws.py"
 PID = "quadrl/controllers/pid.py"
@@ -175,8 +176,8 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         "env-reward-sign",
         E,
-        ".mul_(-self.beta)",
-        ".mul_(self.beta)",
+        ".mul_(-beta)",
+        ".mul_(beta)",
         ENV,
         "rate penalty rewarded instead of penalised",
     ),
@@ -191,16 +192,16 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         "env-trunc-off-by-one",
         E,
-        "truncated = step_count >= self.max_steps",
-        "truncated = step_count > self.max_steps",
+        "truncated = step_count >= max_steps",
+        "truncated = step_count > max_steps",
         ENV,
         "episodes one step too long",
     ),
     Mutant(
         "env-obs-attitude",
         E,
-        "keys.OBSERVATION: torch.cat((error, rates), dim=-1).mul_(self._obs_scale)",
-        "keys.OBSERVATION: torch.cat((attitude, rates), dim=-1).mul_(self._obs_scale)",
+        "obs = torch.cat((error, rates), dim=-1).mul_(obs_scale)",
+        "obs = torch.cat((attitude, rates), dim=-1).mul_(obs_scale)",
         ENV,
         "the step's observation holds the attitude, not the error (reset's is right)",
     ),
@@ -222,16 +223,16 @@ MUTANTS: tuple[Mutant, ...] = (
     ),
     Mutant(
         "env-penalty-off-by-one",
-        E,
-        "(self.max_steps - step_count + 1)",
-        "(self.max_steps - step_count)",
+        PEN,
+        "(max_steps - step_count + 1).to(dtype)",
+        "(max_steps - step_count).to(dtype)",
         ENV,
         "termination penalty one step short (crashing at the last step is free)",
     ),
     Mutant(
         "env-no-saturation",
         E,
-        "command = action.clamp(0.0, 1.0)  # actuator saturation",
+        "command = action if saturated else action.clamp(0.0, 1.0)  # actuator saturation",
         "command = action  # actuator saturation",
         ENV,
         "throttles outside [0, 1] applied as they are",
@@ -248,18 +249,40 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         "sas-error-sign",
         T,
-        "        error = tensordict.get(keys.ATTITUDE) - tensordict.get(keys.DESIRED_ATTITUDE)\n"
-        "        applied",
-        "        error = tensordict.get(keys.DESIRED_ATTITUDE) - tensordict.get(keys.ATTITUDE)\n"
-        "        applied",
+        "        error = attitude - self._target(tensordict)\n        applied",
+        "        error = self._target(tensordict) - attitude\n        applied",
         SAS,
         "SAS transform's error as desired minus attitude (positive feedback)",
     ),
     Mutant(
+        "env-reset-merge-swap",
+        E,
+        "else torch.where(kept, value, new)",
+        "else torch.where(kept, new, value)",
+        ENV,
+        "partial reset: running envs take the fresh state, reset envs keep the old one",
+    ),
+    Mutant(
+        "env-reset-no-pad",
+        E,
+        "value.masked_fill(reset_rows, 0) if new is None",
+        "value if new is None",
+        ENV,
+        "partial reset: stale entries (the action) kept in the reset rows, not zeroed",
+    ),
+    Mutant(
+        "env-return-no-reward",
+        E,
+        "reward + 0.0 if prev is None else prev + reward",
+        "reward + 0.0 if prev is None else prev",
+        ENV,
+        "the fused reward sum never adds the step's reward",
+    ),
+    Mutant(
         "sas-fused-error-sign",
         E,
-        "error = attitude - tensordict.get(keys.DESIRED_ATTITUDE)",
-        "error = tensordict.get(keys.DESIRED_ATTITUDE) - attitude",
+        "error = attitude - self.target(tensordict)",
+        "error = self.target(tensordict) - attitude",
         SAS + ENV,
         "the env's fused SAS step with the error's sign flipped",
     ),
