@@ -53,14 +53,10 @@ DEFAULT_STEPS = {1: 2000, 64: 1000, 256: 1000, 4096: 300, 16384: 200, 65536: 40,
 # ---------------------------------------------------------------- timing helpers
 CLOCKS: dict[str, Callable[[], float]] = {"wall": time.perf_counter, "cpu": time.process_time}
 """``cpu``: this process's CPU time (one torch thread only: it sums over threads), which
-leaves out the waits for a core while other processes run; ``wall`` on CUDA, where the
-GPU's time is not this process's CPU time."""
+leaves out the waits for a core while other processes run: far less noisy than wall-clock
+on a loaded machine (caches and memory bandwidth are still shared); ``wall`` on CUDA,
+where the GPU's time is not this process's CPU time. Shared with ``benchmarks.paired``."""
 CLOCK: Callable[[], float] = time.perf_counter
-
-
-def time_runs(fn: Callable[[], object], repeats: int) -> list[float]:
-    fn()  # warm-up (allocator, lazy init, compilation)
-    return [time_once(fn) for _ in range(repeats)]
 
 
 def time_once(fn: Callable[[], object]) -> float:

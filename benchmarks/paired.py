@@ -25,9 +25,9 @@ import torch
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacement
 
+from benchmarks.env import CLOCKS
 from benchmarks.peers.plain_ppo import PlainPPO
 from benchmarks.runs import compose_cfg
-from quadrl import keys
 from quadrl.config import TrainConfig, register_configs
 from quadrl.envs.factory import collection_env
 from quadrl.models import collection_policy
@@ -48,11 +48,9 @@ class QuadrlIteration:
         fpb = cfg.collector.frames_per_batch
         collector = Collector(
             self.learner.env if stock else collection_env(self.learner.env),
-            collection_policy(
-                self.learner.actor,
-                distribution_keys=stock,
-                per_dimension=stock or keys.LOG_PROB_DIMS in loop.loss_keys(cfg.algo),
-            ),
+            collection_policy(self.learner.actor)
+            if stock
+            else loop.training_policy(self.learner.actor, cfg.algo),
             frames_per_batch=fpb,
             total_frames=-1,
             split_trajs=False,
@@ -84,12 +82,6 @@ class QuadrlIteration:
 
 def peer_phases(ppo: PlainPPO) -> Phases:
     return {"collect": ppo.collect, "gae": ppo.advantages, "update": ppo.update}
-
-
-CLOCKS: dict[str, Callable[[], float]] = {"wall": time.perf_counter, "cpu": time.process_time}
-"""``cpu``: this process's CPU time, which leaves out the time spent waiting for a core
-while other processes run: far less noisy than wall-clock on a loaded machine (caches and
-memory bandwidth are still shared)."""
 
 
 def run_round(phases: Phases, clock: Callable[[], float] = time.perf_counter) -> dict[str, float]:

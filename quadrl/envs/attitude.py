@@ -380,7 +380,8 @@ class QuadrotorAttitudeEnv(EnvBase):
         if self.desired_attitude_range is not None:
             desired = self._uniform(self.desired_attitude_range, (n, 3))
         else:
-            # a copy where the tensordict carries it: TorchRL merges resets into it in place
+            # a copy where the tensordict carries it: the tensordict must not alias the
+            # env's own target (a caller writing into the entry would change the env)
             desired = (
                 self.desired_attitude.clone() if self.carries_target else self.desired_attitude
             )
@@ -806,9 +807,8 @@ class QuadrotorAttitudeEnv(EnvBase):
             out[keys.DESIRED_ATTITUDE] = desired
         if self.info_keys:
             out[keys.ARM_LENGTH] = tensordict.get(keys.ARM_LENGTH)  # changes only at reset
-        out[keys.STEP_COUNT] = step_count
-        if self.info_keys:
             out[keys.APPLIED_ACTION] = throttle
+        out[keys.STEP_COUNT] = step_count
         out["reward"] = reward
         if self._return_key is not None:  # RewardSum's step: the sum so far plus the reward
             prev = tensordict.get(self._return_key, None)

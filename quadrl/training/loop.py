@@ -19,9 +19,11 @@ from typing import Any
 import torch
 from omegaconf import OmegaConf
 from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule
 from torch import Tensor
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacement
+from torchrl.modules import ProbabilisticActor
 from tqdm.auto import tqdm
 
 from quadrl import keys
@@ -122,11 +124,7 @@ def train(
     loss_fn = torch.compile(loss_module) if cfg.compile else loss_module
     collector = Collector(
         collection_env(env),  # the bare env when every transform is fused into its step
-        collection_policy(
-            actor,
-            distribution_keys=False,
-            per_dimension=keys.LOG_PROB_DIMS in loss_keys(cfg.algo),  # DWC's ratios only
-        ),
+        training_policy(actor, cfg.algo),
         compile_policy=True if cfg.compile else None,
         frames_per_batch=fpb,
         total_frames=(n_iters - iteration) * fpb,
@@ -277,6 +275,15 @@ def collector_options() -> dict[str, Any]:
     the done flags, the episode window ``("next", "done")``).
     """
     return {"track_traj_ids": False}
+
+
+def training_policy(actor: ProbabilisticActor, algo: AlgoConfig) -> TensorDictModule:
+    """The collection policy the loop runs: ``"action"`` and ``"action_log_prob"``, and
+    the per-dimension log-probabilities only where the loss reads them (DWC's ratios,
+    :func:`loss_keys`); no distribution parameters, which nothing after collection reads."""
+    return collection_policy(
+        actor, distribution_keys=False, per_dimension=keys.LOG_PROB_DIMS in loss_keys(algo)
+    )
 
 
 def loss_keys(algo: AlgoConfig) -> tuple:

@@ -63,17 +63,18 @@ class StabilityAugmentationTransform(Transform):
         return base.total_lift
 
     def _target(self, tensordict: TensorDictBase):
-        desired = tensordict.get(keys.DESIRED_ATTITUDE, None)
-        if desired is not None:
-            return desired
-        # an env built with info_keys=False does not carry a fixed target: it holds it
+        # a QuadrotorAttitudeEnv parent knows where its target is (the tensordict, or the env
+        # itself where info_keys=False leaves a fixed target out of the tensordict)
         base = self.parent.base_env if self.parent is not None else None
-        if base is None or not hasattr(base, "target"):
+        if base is not None and hasattr(base, "target"):
+            return base.target(tensordict)
+        desired = tensordict.get(keys.DESIRED_ATTITUDE, None)
+        if desired is None:
             raise KeyError(
                 f"StabilityAugmentationTransform needs {keys.DESIRED_ATTITUDE!r} in the "
                 "tensordict or a QuadrotorAttitudeEnv parent"
             )
-        return base.target(tensordict)
+        return desired
 
     def augment(self, tensordict: TensorDictBase):
         """``k(s)`` for the state in ``tensordict``: ``(*B, 4)`` unclipped throttles."""
