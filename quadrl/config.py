@@ -958,7 +958,8 @@ class TrainConfig:
     torch_threads: int | None = doc(
         0,
         help="torch intra-op threads: 0 = auto (1 + idle cores by the load average, re-read "
-        "every iteration, at most 4); N = exactly N; null = torch's default",
+        "every iteration, at most 4, logged as the scalar torch_threads); N = exactly N; "
+        "null = torch's default",
         valid="null or int >= 0",
         source="docs/benchmarks.md",
     )

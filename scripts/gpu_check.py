@@ -53,7 +53,7 @@ def _env() -> dict[str, str]:
 
 
 def run_gpu_tests(timeout_s: float) -> tuple[str, bool]:
-    cmd = [sys.executable, "-m", "pytest", "-m", "gpu", "-q", "-p", "no:cacheprovider"]
+    cmd = [sys.executable, "-m", "pytest", "-n", "0", "-m", "gpu", "-q", "-p", "no:cacheprovider"]
     proc = subprocess.run(
         cmd, cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=timeout_s
     )

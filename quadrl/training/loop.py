@@ -203,6 +203,7 @@ def train(
                 fps=(frames - start_frames) / max(elapsed, 1e-9),
                 update_time_s=time.perf_counter() - t_update,
                 lr=optim.param_groups[0]["lr"],
+                torch_threads=float(torch.get_num_threads()),  # auto's pick, for the reader
             )
             if evaluator is not None and (
                 iteration % cfg.eval.convergence_every == 0 or iteration == n_iters
