@@ -16,8 +16,6 @@ from omegaconf import DictConfig, open_dict
 
 from quadrl.cli import handle_errors, hydra_errors
 from quadrl.config import register_configs
-from quadrl.evaluation import end_of_training
-from quadrl.training.sweep import run_job
 
 register_configs()
 log = logging.getLogger("quadrl")
@@ -26,6 +24,11 @@ log = logging.getLogger("quadrl")
 @hydra_errors("train.py")
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 def main(cfg: DictConfig) -> None:
+    # imported here, not at the top: they pull in TorchRL and SciPy (seconds), and Hydra
+    # refuses an unknown key or group before main runs, so a typo is answered without them
+    from quadrl.evaluation import end_of_training
+    from quadrl.training.sweep import run_job
+
     hc = HydraConfig.get()
     run_dir = Path(hc.runtime.output_dir)
     multirun = hc.mode == RunMode.MULTIRUN

@@ -14,7 +14,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import scipy.stats
 from numpy.typing import ArrayLike
 
 
@@ -29,6 +28,8 @@ def student_t_quantile(p: float, df: float) -> float:
         raise ValueError(f"p must be in (0, 1), got {p!r}")
     if not df > 0:
         raise ValueError(f"df must be > 0, got {df!r}")
+    import scipy.stats  # here: a second of import that a config refusal need not pay
+
     return float(scipy.stats.t.ppf(p, df))
 
 
