@@ -15,7 +15,8 @@ from hydra.types import RunMode
 from omegaconf import DictConfig, open_dict
 
 from quadrl.cli import handle_errors, hydra_errors
-from quadrl.config import register_configs
+from quadrl.config import register_configs, to_train_config
+from quadrl.rundir import remove_if_empty
 
 register_configs()
 log = logging.getLogger("quadrl")
@@ -24,14 +25,21 @@ log = logging.getLogger("quadrl")
 @hydra_errors("train.py")
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 def main(cfg: DictConfig) -> None:
+    hc = HydraConfig.get()
+    run_dir = Path(hc.runtime.output_dir)
+    multirun = hc.mode == RunMode.MULTIRUN
+    if not multirun:  # a bad value: refused before the imports below (a sweep job records it)
+        with handle_errors("train.py"):
+            try:
+                to_train_config(cfg)
+            except Exception:
+                remove_if_empty(run_dir)
+                raise
     # imported here, not at the top: they pull in TorchRL and SciPy (seconds), and Hydra
     # refuses an unknown key or group before main runs, so a typo is answered without them
     from quadrl.evaluation import end_of_training
     from quadrl.training.sweep import run_job
 
-    hc = HydraConfig.get()
-    run_dir = Path(hc.runtime.output_dir)
-    multirun = hc.mode == RunMode.MULTIRUN
     joblib = multirun and "Joblib" in str(hc.launcher.get("_target_", ""))
     if joblib and cfg.torch_threads in (None, 0):
         with open_dict(cfg):
