@@ -719,6 +719,22 @@ MUTANTS: tuple[Mutant, ...] = (
         PLOT,
         "error vs arm length: mean over axes instead of the sum",
     ),
+    Mutant(
+        "loop-threads-log-stale",
+        L,
+        "torch_threads=float(torch.get_num_threads()),",
+        "torch_threads=1.0,",
+        ("tests/training/test_speed_options.py",),
+        "the logged thread count is a constant, not the count the iteration ran with",
+    ),
+    Mutant(
+        "train-refusal-late",
+        "scripts/train.py",
+        "    if not multirun:  # a bad value: refused before the imports below",
+        "    if False:  # a bad value: refused before the imports below",
+        ("tests/training/test_config.py",),
+        "a bad value of a single run is checked only after TorchRL is imported",
+    ),
 )
 
 

@@ -103,3 +103,18 @@ def test_gpu_check_script_runs_end_to_end_on_cpu(tmp_path):
     assert "| 256 |" in text  # the env benchmark ran at the small size
     for variant in ("ppo", "ppo_dwc_pd"):
         assert f"| {variant} | 0 |" in text
+
+
+@pytest.mark.parametrize("n", [1, 2])
+def test_each_iteration_logs_the_thread_count_it_ran_with(compose_cfg, tiny, tmp_path, n):
+    from quadrl.training.loop import train
+
+    overrides = [o for o in tiny if not o.startswith("torch_threads=")]
+    typed, container, _ = prepare(compose_cfg(*overrides, "algo=ppo", f"torch_threads={n}"))
+    try:
+        result = train(typed, tmp_path, container, max_iterations=2)
+    finally:
+        torch.set_num_threads(1)  # the suite's setting (tests/conftest.py)
+    assert [s["torch_threads"] for s in result.history] == [float(n), float(n)]
+    csv = (tmp_path / "logs" / "train" / "scalars" / "torch_threads.csv").read_text().split()
+    assert [float(row.split(",")[1]) for row in csv] == [float(n), float(n)]
