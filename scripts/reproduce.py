@@ -9,7 +9,19 @@ from __future__ import annotations
 
 import sys
 
-from quadrl.apps.reproduce.study import main
+from quadrl.apps.reproduce.cli import parse_args, study_spec
+
+
+def main() -> int:
+    try:  # a bad command is refused here, before the study's imports (seconds)
+        study_spec(parse_args())
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    from quadrl.apps.reproduce.study import main as run
+
+    return run()
+
 
 if __name__ == "__main__":
     sys.exit(main())

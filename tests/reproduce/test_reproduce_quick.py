@@ -196,3 +196,11 @@ def test_bad_arguments_exit_2_without_traceback(tmp_path, capsys, monkeypatch):
         assert code == 2, argv
         assert expected in err_text, (argv, err_text)
     assert list(tmp_path.iterdir()) == [], "a refused command left files behind"
+
+
+@pytest.mark.parametrize(
+    "args", [["--bogus"], ["--seeds", "0"], ["--quick", "--skip-train"], ["--jobs", "0"]]
+)
+def test_a_bad_command_is_refused_before_the_study_is_imported(args, refusal):
+    # argparse and the spec's checks answer from light imports (the study's are seconds)
+    assert refusal("reproduce.py", *args) == (2, [])

@@ -123,28 +123,11 @@ def test_bad_overrides_exit_nonzero_without_traceback_or_dir(override, needle, c
     assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr  # exactly one line
 
 
-REFUSE_AND_LIST_IMPORTS = """
-import runpy, sys
-sys.argv = sys.argv[1:]
-try:
-    runpy.run_path(sys.argv[0], run_name="__main__")
-except SystemExit as e:
-    print("exit", e.code, *sorted(m for m in ("torchrl", "scipy") if m in sys.modules))
-"""
-
-
 @pytest.mark.parametrize("override", ["not_a_key=1", "optim.lr=-1", "env.num_envs=0"])
-def test_a_bad_override_is_refused_before_torchrl_and_scipy_are_imported(override, tmp_path):
+def test_a_bad_override_is_refused_before_torchrl_and_scipy_are_imported(
+    override, tmp_path, refusal
+):
     # the refusal must not wait for seconds of imports that the run would need
-    env = {**os.environ, "WANDB_MODE": "disabled", "PYTHONPATH": str(ROOT)}
-    script = str(ROOT / "scripts" / "train.py")
-    args = [script, override, f"hydra.run.dir={tmp_path / 'run'}"]
-    proc = subprocess.run(
-        [sys.executable, "-c", REFUSE_AND_LIST_IMPORTS, *args],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=120,
-    )
-    assert proc.stdout.split() == ["exit", "2"], proc.stdout + proc.stderr
+    code, heavy = refusal("train.py", override, f"hydra.run.dir={tmp_path / 'run'}")
+    assert (code, heavy) == (2, [])
     assert not (tmp_path / "run").exists()
