@@ -754,6 +754,8 @@ class QuadrotorAttitudeEnv(EnvBase):
                 finite = torch.isfinite(total)
                 self._nonfinite = ~finite if self._nonfinite is None else self._nonfinite | ~finite
         command = action if saturated else action.clamp(0.0, 1.0)  # actuator saturation
+        if command.dtype != self.state_dtype:  # the env computes in its own (the specs') dtype
+            command = command.to(self.state_dtype)
         throttle, model_state = command, dict[Any, Any]()
         if self.models.actuated:
             throttle, model_state = self.models.actuate(tensordict, command)

@@ -446,3 +446,25 @@ def test_staggered_starts_spread_episode_ends_over_steps():
     assert int(spread.sum()) >= 2 * 512  # every env still ends an episode every 50 steps
     assert int(spread.max()) <= 0.06 * 512, spread.max()  # uniform: about 512 / 50 per step
     assert int((spread > 0).sum()) >= 100
+
+
+@pytest.mark.parametrize(
+    "env_dtype, action_dtype", [(torch.float32, torch.float64), (torch.float64, torch.float32)]
+)
+@pytest.mark.parametrize("sas", [False, True])
+def test_an_action_of_another_dtype_is_applied_in_the_envs_dtype(env_dtype, action_dtype, sas):
+    # every floating entry keeps the env's dtype (its specs'), and the step equals the one
+    # with the action converted beforehand
+    def step(action):
+        env = QuadrotorAttitudeEnv(num_envs=3, dtype=env_dtype, seed=5)
+        if sas:
+            env.fuse_sas(StabilityAugmentationTransform("param_iii"))
+        td = env.reset()
+        return env.step(td.set("action", action))["next"]
+
+    action = torch.tensor([[0.2, -0.1, 0.05, 1.3]] * 3, dtype=action_dtype)
+    out, ref = step(action), step(action.to(env_dtype))
+    for key, value in out.items(True, True):
+        if value.is_floating_point():
+            assert value.dtype == env_dtype, key
+            assert torch.equal(value, ref[key]), key

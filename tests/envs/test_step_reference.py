@@ -146,6 +146,9 @@ class ReferenceEnv(QuadrotorAttitudeEnv):
             if not bool(torch.isfinite(action.sum())):
                 self._check_action(action)
         command = action.clamp(0.0, 1.0)
+        # the one change of meaning since the copy was frozen: an action of another dtype
+        # (float32 into this float64 env) is applied in the env's dtype
+        command = command.to(self.state_dtype)
         throttle, model_state = command, dict[Any, Any]()
         if self.models.actuated:
             throttle, model_state = self.models.actuate(tensordict, command)
