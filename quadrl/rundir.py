@@ -16,6 +16,8 @@ import json
 import logging
 import os
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -276,6 +278,17 @@ def remove_if_empty(path: str | Path, root: str | Path | None = None) -> None:
         except OSError:
             return
         p = p.parent
+
+
+@contextmanager
+def removed_on_failure(path: str | Path) -> Iterator[None]:
+    """Run the block; if it raises, :func:`remove_if_empty` ``path`` and re-raise (a
+    command that failed before writing into the run dir Hydra made leaves no dir)."""
+    try:
+        yield
+    except Exception:
+        remove_if_empty(path)
+        raise
 
 
 class RunDirProbe(Callback):

@@ -16,7 +16,7 @@ from omegaconf import DictConfig, open_dict
 
 from quadrl.cli import handle_errors, hydra_errors
 from quadrl.config import register_configs, to_train_config
-from quadrl.rundir import remove_if_empty
+from quadrl.rundir import removed_on_failure
 
 register_configs()
 log = logging.getLogger("quadrl")
@@ -29,12 +29,8 @@ def main(cfg: DictConfig) -> None:
     run_dir = Path(hc.runtime.output_dir)
     multirun = hc.mode == RunMode.MULTIRUN
     if not multirun:  # a bad value: refused before the imports below (a sweep job records it)
-        with handle_errors("train.py"):
-            try:
-                to_train_config(cfg)
-            except Exception:
-                remove_if_empty(run_dir)
-                raise
+        with handle_errors("train.py"), removed_on_failure(run_dir):
+            to_train_config(cfg)
     # imported here, not at the top: they pull in TorchRL and SciPy (seconds), and Hydra
     # refuses an unknown key or group before main runs, so a typo is answered without them
     from quadrl.evaluation import end_of_training

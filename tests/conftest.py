@@ -28,13 +28,13 @@ def cuda_device() -> torch.device:
 
 ROOT = Path(__file__).resolve().parents[1]
 HEAVY = ("torchrl", "scipy", "matplotlib")
-_REFUSE = """
+_REFUSE = f"""
 import runpy, sys
 sys.argv = sys.argv[1:]
 try:
     runpy.run_path(sys.argv[0], run_name="__main__")
 except SystemExit as e:
-    print("exit", e.code, *sorted(m for m in HEAVY if m in sys.modules))
+    print("exit", e.code, *sorted(m for m in {HEAVY!r} if m in sys.modules))
 """
 
 
@@ -45,9 +45,8 @@ def refusal():
 
     def run(script: str, *args: str) -> tuple[int, list[str]]:
         env = {**os.environ, "WANDB_MODE": "disabled", "PYTHONPATH": str(ROOT)}
-        code = f"HEAVY = {HEAVY!r}\n{_REFUSE}"
         proc = subprocess.run(
-            [sys.executable, "-c", code, str(ROOT / "scripts" / script), *args],
+            [sys.executable, "-c", _REFUSE, str(ROOT / "scripts" / script), *args],
             capture_output=True,
             text=True,
             env=env,

@@ -12,7 +12,7 @@ from typing import Any
 
 from omegaconf import DictConfig
 
-from quadrl.rundir import RunDir, remove_if_empty
+from quadrl.rundir import RunDir, removed_on_failure
 from quadrl.sweeps import run_isolated
 from quadrl.training.run import EndOfTraining, run
 
@@ -42,8 +42,5 @@ def run_job(
             overrides,
             RunDir.TRAIN_ARTEFACTS,
         )
-    try:
+    with removed_on_failure(run_dir):
         return run(cfg, run_dir, overrides, evaluate)
-    except Exception:
-        remove_if_empty(run_dir)
-        raise
