@@ -20,6 +20,7 @@ from torch import Tensor
 from quadrl import bounds, keys
 from quadrl.distributions import per_dimension_log_prob
 from quadrl.objectives.loss import IS_TRACE, ON_POLICY
+from quadrl.objectives.values import batch_values
 
 
 def truncated_is_gae(
@@ -229,8 +230,7 @@ class BatchReuseBuffer:
         self, batch: TensorDictBase, log_rho_dims: Tensor, critic: Any, on_policy: bool
     ) -> TensorDictBase:
         td = batch.clone(False)
-        value = critic(batch.clone(False)).get(self.value_key)
-        next_value = critic(batch.get("next").clone(False)).get(self.value_key)
+        value, next_value = batch_values(batch, critic, self.value_key, self.done_key)
         reward = td.get(self.reward_key)
         advantage, value_target = truncated_is_gae(
             reward,

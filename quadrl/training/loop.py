@@ -19,7 +19,7 @@ from typing import Any
 import torch
 from omegaconf import OmegaConf
 from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModule
+from tensordict.nn import TensorDictModule, set_skip_existing
 from torch import Tensor
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacement
@@ -33,6 +33,7 @@ from quadrl.errors import CheckpointError
 from quadrl.models import collection_policy
 from quadrl.objectives import LOSS_KEYS, BatchReuseBuffer, ReuseSampler
 from quadrl.objectives.loss import IS_TRACE
+from quadrl.objectives.values import batch_values
 from quadrl.rundir import RunDir
 from quadrl.training.convergence import ConvergenceEvaluator
 from quadrl.training.episodes import EpisodeWindow
@@ -250,7 +251,10 @@ def compute_advantages(
     """Advantages and value targets of one collected ``(N, T)`` batch, before the epochs.
 
     Without reuse: TorchRL's GAE over each env's row, once per batch (DISC; not once per
-    epoch), with the critic that collected it. With DISC's batch reuse (``reuse``): the
+    epoch), with the critic that collected it, on the values of
+    :func:`~quadrl.objectives.values.batch_values` (one critic pass over the root rows and
+    the next rows that differ from the following root: the same numbers as GAE's own two
+    passes, in about half the rows). With DISC's batch reuse (``reuse``): the
     batch joins the buffer, and the kept batches get theirs from truncated-IS GAE under the
     current policy and critic (:meth:`BatchReuseBuffer.gather`, Algorithm 1 line 9).
 
@@ -259,8 +263,12 @@ def compute_advantages(
         (``reused_batches``: old batches included, with reuse).
     """
     if reuse is None:
-        with torch.no_grad():
-            learner.advantage(batch)
+        gae = learner.advantage
+        with torch.no_grad(), set_skip_existing(True):  # GAE's critic reads the values set here
+            value, next_value = batch_values(batch, learner.critic, gae.tensor_keys.value)
+            batch.set(gae.tensor_keys.value, value)
+            batch.set(("next", gae.tensor_keys.value), next_value)
+            gae(batch)
         return batch.reshape(-1), {}
     reuse.add(batch)
     data = reuse.gather(learner.loss.actor_network, learner.loss.critic_network)
