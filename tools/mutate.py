@@ -452,9 +452,9 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         "loop-gae-flat",
         L,
-        "            learner.advantage(batch)\n        return batch.reshape(-1), {}",
+        "            gae(batch)\n        return batch.reshape(-1), {}",
         "            data = batch.reshape(-1)\n"
-        "            learner.advantage(data)\n"
+        "            gae(data)\n"
         "        return data, {}",
         LOOP,
         "GAE over the flattened batch: episodes of different envs run into each other",
