@@ -105,10 +105,13 @@ def _next_is_following_root(
     roots: dict[NestedKey, Tensor], nexts: dict[NestedKey, Tensor], done: Tensor
 ) -> bool:
     """Whether ``next[:, t]`` equals ``root[:, t + 1]`` wherever step ``t`` is not done, for
-    every input (each ``(E, T, *F)``; ``done`` ``(E, T)``). One host sync."""
-    went_on = ~done[:, :-1]
-    same = [
-        (root[:, 1:] == nxt[:, :-1]).reshape(*went_on.shape, -1).all(-1) | ~went_on
-        for root, nxt in ((roots[k], nexts[k]) for k in roots)
-    ]
-    return bool(torch.stack(same).all())
+    every input (each ``(E, T, *F)``; ``done`` ``(E, T)``). One host sync per input."""
+    if done.shape[1] == 1:  # one step per env: no row to share
+        return True
+    ended = done[:, :-1]
+    for key, root in roots.items():
+        same = root[:, 1:] == nexts[key][:, :-1]
+        same = same.flatten(2).all(-1) if same.ndim > 2 else same
+        if not bool((same | ended).all()):
+            return False
+    return True

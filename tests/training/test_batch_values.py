@@ -123,7 +123,7 @@ def test_a_batch_whose_next_rows_do_not_follow_on_gets_the_critic_on_both():
     assert critic.module.rows == [8, 8]
 
 
-@pytest.mark.parametrize("shape", [(7,), (3, 2, 6)])
+@pytest.mark.parametrize("shape", [(7,), (5, 1), (3, 2, 6)])
 def test_one_pass_handles_any_leading_batch_shape(shape):
     g = torch.Generator().manual_seed(0)
     obs = torch.randn(*shape, 6, generator=g)
