@@ -20,6 +20,8 @@ from quadrl.envs.nonideal import NonidealModels
 from quadrl.envs.penalty import automatic_penalty, worst_step_reward
 from quadrl.transforms import StabilityAugmentationTransform
 
+_DONE_KEYS = ("done", "terminated", "truncated")
+
 PRIVILEGED_REFERENCE = {"motor_tau_rise": 0.1, "motor_tau_fall": 0.1, "command_delay": 5.0}
 """Scales (s, s, steps) of the actuator fields in the privileged vector."""
 
@@ -337,10 +339,7 @@ class QuadrotorAttitudeEnv(EnvBase):
         self.action_spec = Bounded(0.0, 1.0, (n, 4), device=dev, dtype=dt)
         self.reward_spec = Unbounded((n, 1), device=dev, dtype=dt)
         self.done_spec = Composite(
-            {
-                k: Categorical(2, (n, 1), device=dev, dtype=torch.bool)
-                for k in ("done", "terminated", "truncated")
-            },
+            {k: Categorical(2, (n, 1), device=dev, dtype=torch.bool) for k in _DONE_KEYS},
             shape=(n,),
             device=dev,
         )
@@ -352,8 +351,10 @@ class QuadrotorAttitudeEnv(EnvBase):
         self._generator.manual_seed(int(seed))
 
     def _uniform(self, half_range: torch.Tensor | float, shape: tuple[int, ...]) -> torch.Tensor:
-        u = torch.rand(shape, generator=self._generator, device=self.device, dtype=self.state_dtype)
-        return u.mul_(2.0).sub_(1.0).mul_(half_range)  # (2 u - 1) range, in place
+        u = torch.empty(shape, device=self.device, dtype=self.state_dtype)
+        # (2 u - 1) range with u ~ U[0, 1): uniform_ draws the same u as torch.rand and
+        # computes 2 u - 1 exactly, as the two ops would (tested bit for bit)
+        return u.uniform_(-1.0, 1.0, generator=self._generator).mul_(half_range)
 
     def _reset(self, tensordict: TensorDictBase | None, **kwargs) -> TensorDictBase:
         mask = None
@@ -399,7 +400,7 @@ class QuadrotorAttitudeEnv(EnvBase):
             out[keys.APPLIED_ACTION] = torch.zeros(n, 4, dtype=self.state_dtype, device=dev)
         if self._return_key is not None:  # RewardSum's reset: a new episode's sum is 0
             out[self._return_key] = torch.zeros(n, 1, dtype=self.state_dtype, device=dev)
-        for key in ("done", "terminated", "truncated"):
+        for key in _DONE_KEYS:
             out[key] = torch.zeros(n, 1, dtype=torch.bool, device=dev)
         return out
 
@@ -447,6 +448,11 @@ class QuadrotorAttitudeEnv(EnvBase):
         out: dict[Any, Any] = {}
         for key, value in entries:
             new = fresh.get(key, None)
+            if key in _DONE_KEYS and new is not None:
+                # the merge is all False: a set flag means done, so its row resets to the
+                # fresh False, and a row that goes on has none set (done = term | trunc)
+                out[key] = new
+                continue
             kept, reset_rows = masks(value.ndim)
             # TensorDict.where(~reset, other=fresh, pad=0): the op TorchRL merges with
             out[key] = (
