@@ -21,7 +21,8 @@ class PDController(TensorDictModuleBase):
 
     Args:
         gains: :class:`PDGains` or a Table 3 preset name.
-        total_lift: T of Eq. (17), a float or a ``(N,)`` tensor.
+        total_lift: T of Eq. (17), a float or a ``(N,)`` tensor (read at every call:
+            ``env.total_lift`` follows a randomised lift redrawn at the env's resets).
     """
 
     in_keys = [keys.ATTITUDE, keys.RATES, keys.DESIRED_ATTITUDE]

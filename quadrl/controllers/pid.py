@@ -139,7 +139,8 @@ class PIDController(TensorDictModuleBase):
     Args:
         gains: one :class:`PIDGains` for all envs, or a sequence of N (one per env; the
             batch must then be ``(N,)`` or broadcast against it).
-        total_lift: T of Eq. (17), a float or a ``(N,)`` tensor.
+        total_lift: T of Eq. (17), a float or a ``(N,)`` tensor (read at every call:
+            ``env.total_lift`` follows a randomised lift redrawn at the env's resets).
         dt: control step of the integral (s).
         integral_torque_limit: bound on ``|k_i I|`` per axis in throttle units (> 0); an
             axis with ``k_i = 0`` keeps ``I = 0``.

@@ -115,6 +115,7 @@ class QuadrotorAttitudeEnv(EnvBase):
     """
 
     _supports_set_state = False
+    total_lift: torch.Tensor  # (N,) in the state dtype, updated in place at redraws
 
     def __init__(
         self,
@@ -278,7 +279,13 @@ class QuadrotorAttitudeEnv(EnvBase):
         physical = {k: self._param_tensors[k] for k in QuadrotorParams.physical_fields()}
         p = self.params.replace(**physical) if self._varies() else self.params
         self.coefficients = DynamicsCoefficients.from_params(p, self.device, self.state_dtype)
-        self.total_lift = self._param_tensors["total_lift"].to(self.state_dtype)
+        lift = self._param_tensors["total_lift"].to(self.state_dtype)
+        if hasattr(self, "total_lift"):
+            # in place: a controller built with ``total_lift=env.total_lift`` (the PD and
+            # PID baselines) holds this tensor, and must see the lift redrawn at a reset
+            self.total_lift.copy_(lift)
+        else:  # a copy: in float64 ``.to`` returns the parameter tensor itself
+            self.total_lift = lift.clone()
         self.arm_length = self._param_tensors["arm_length"].to(self.state_dtype)
         hover = torch.as_tensor(p.hover_throttle, dtype=self.state_dtype, device=self.device)
         self.hover_throttle = hover.expand(self.num_envs).unsqueeze(-1)  # (N, 1)

@@ -26,6 +26,7 @@ from quadrl.controllers import (
     PRESETS,
     PDController,
     PDGains,
+    PIDController,
     get_preset,
     mix,
     pd_throttle,
@@ -246,3 +247,30 @@ def test_controller_on_a_rollout_batch_uses_each_envs_lift():
     assert ro.shape == (n, steps)
     replay = PDController("param_iii", total_lift=lifts)(ro.clone())
     assert torch.equal(replay["action"], ro["action"])
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_controller_built_once_follows_the_lift_redrawn_at_resets(dtype):
+    # PDController(total_lift=env.total_lift) holds the env's tensor: a randomised
+    # total_lift redrawn at a reset must reach the controller, not the first draw's value.
+    n = 6
+    env = QuadrotorAttitudeEnv(
+        n,
+        randomize={"total_lift": (1.0, 3.0)},
+        init_attitude_range_deg=0.0,  # level and at rest: k(s) = T / 4 on every rotor
+        episode_length_s=0.1,
+        dtype=dtype,
+        seed=0,
+    )
+    pd = PDController("param_iii", total_lift=env.total_lift)
+    pid = PIDController(total_lift=env.total_lift, dt=env.params.dt)
+    ro = env.rollout(20, pd, break_when_any_done=False)  # 4 episodes, 3 redraws per env
+    assert int(ro["next", "done"].sum()) == 4 * n
+    for policy in (pd, pid):
+        td = policy(env.reset())
+        lift = env.per_env_params["total_lift"].to(dtype)
+        assert not torch.allclose(lift, torch.full_like(lift, 2.0))
+        torch.testing.assert_close(td["action"].sum(-1), lift)
+    # each step's collective is the lift of that step's episode
+    episode_lift = ro["action"].sum(-1)
+    assert (episode_lift[:, 0] != episode_lift[:, -1]).all()
