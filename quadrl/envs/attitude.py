@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import math
+import numbers
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -146,6 +147,16 @@ class QuadrotorAttitudeEnv(EnvBase):
         dtype: torch.dtype = torch.float32,
     ) -> None:
         bounds.count(num_envs, "num_envs")
+        if not isinstance(dtype, torch.dtype) or not dtype.is_floating_point:
+            # an integer state would fail deep in the first reset's uniform draw
+            raise TypeError(f"dtype must be a floating torch.dtype, got {dtype!r}")
+        for arg, given, cls in (
+            ("params", params, QuadrotorParams),
+            ("nonideal", nonideal, NonidealParams),
+        ):
+            if given is not None and not isinstance(given, cls):
+                raise TypeError(f"{arg} must be a {cls.__name__} or None, got {given!r}")
+        _check_seed(seed)
         super().__init__(device=device, batch_size=torch.Size([num_envs]))
         self.num_envs = num_envs
         self.params = params if params is not None else QuadrotorParams()
@@ -299,15 +310,21 @@ class QuadrotorAttitudeEnv(EnvBase):
     def _range_rad(
         self, name: str, value: float | Sequence[float], limit_deg: float
     ) -> torch.Tensor:
-        t = torch.as_tensor(value, dtype=self.state_dtype, device=self.device)
+        t = self._as_angles(name, value, "one or three half-widths in deg")
         t = t.expand(3) if t.ndim == 0 else t
         if t.shape != (3,):
             raise ValueError(f"{name} must be one or three values, got {value!r}")
         bounds.angle_range(t.tolist(), limit_deg, name, shown=value)
         return torch.deg2rad(t)
 
+    def _as_angles(self, name: str, value: Any, expected: str) -> torch.Tensor:
+        try:
+            return torch.as_tensor(value, dtype=self.state_dtype, device=self.device)
+        except (TypeError, ValueError, RuntimeError):  # a string, None, a ragged list
+            raise ValueError(f"{name}={value!r} is invalid: expected {expected}") from None
+
     def _angles_rad(self, name: str, value: AngleSpec, limit_deg: float) -> torch.Tensor:
-        t = torch.as_tensor(value, dtype=self.state_dtype, device=self.device)
+        t = self._as_angles(name, value, f"angles in deg, shape (3,) or ({self.num_envs}, 3)")
         if t.shape == (3,):
             t = t.expand(self.num_envs, 3)
         if t.shape != (self.num_envs, 3):
@@ -354,6 +371,7 @@ class QuadrotorAttitudeEnv(EnvBase):
 
     # ------------------------------------------------------------------ EnvBase API
     def _set_seed(self, seed: int | None) -> None:
+        _check_seed(seed)
         if seed is None:
             seed = int(torch.empty((), dtype=torch.int64).random_().item())
         self._generator.manual_seed(int(seed))
@@ -863,6 +881,17 @@ class QuadrotorAttitudeEnv(EnvBase):
     def termination_penalty_per_step(self) -> float:
         """Worst in-envelope step reward magnitude used by the automatic penalty."""
         return self.worst_step_reward
+
+
+def _check_seed(seed: Any) -> None:
+    """None or an int that ``torch.Generator.manual_seed`` takes (a float would be truncated,
+    a larger int overflows inside torch)."""
+    if seed is None:
+        return
+    ok = isinstance(seed, numbers.Integral) and not isinstance(seed, bool)
+    bounds.require(
+        ok and -(2**63) <= int(seed) < 2**64, "seed", seed, "None or an int in [-2**63, 2**64)"
+    )
 
 
 def transition(
