@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import math
+import numbers
 from dataclasses import dataclass
 
 import torch
@@ -33,9 +34,40 @@ class PDGains:
             value = tuple(getattr(self, name))
             if len(value) != 3:
                 raise ValueError(f"PDGains.{name} needs 3 values (roll, pitch, yaw), got {value!r}")
-            if not all(isinstance(v, int | float) and math.isfinite(v) for v in value):
+            if not all(
+                isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+                for v in value
+            ):
                 raise ValueError(f"PDGains.{name} must be finite numbers, got {value!r}")
             object.__setattr__(self, name, tuple(float(v) for v in value))
+
+
+def check_total_lift(value: object, name: str, tensors: bool = True) -> None:
+    """Raise unless ``value`` is a valid T of Eq. (17): a number in (0, 4] (four rotors at
+    full throttle at most) or, with ``tensors``, a floating 0-dim, ``(N,)`` or ``(N, 1)``
+    tensor of such numbers (one per env).
+
+    Raises:
+        TypeError: not a number (a bool counts as none) or, with ``tensors``, a tensor.
+        ValueError: out of (0, 4], not finite, or a tensor of another shape.
+    """
+    if isinstance(value, Tensor) and tensors:
+        shape_ok = value.ndim <= 1 or (value.ndim == 2 and value.shape[-1] == 1)
+        if not shape_ok or not value.is_floating_point():
+            raise ValueError(
+                f"{name} must be a float or a floating (N,) or (N, 1) tensor, got "
+                f"{value.dtype} of shape {tuple(value.shape)}"
+            )
+        ok = bool(torch.isfinite(value).all() and (value > 0).all() and (value <= 4).all())
+        if not ok:
+            raise ValueError(f"{name} must be in (0, 4], got {value}")
+        return
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        kinds = "a float or a (N,) tensor" if tensors else "a float"
+        raise TypeError(f"{name} must be {kinds}, got {value!r}")
+    lift = float(value)
+    if not (math.isfinite(lift) and 0 < lift <= 4):
+        raise ValueError(f"{name} must be in (0, 4], got {value!r}")
 
 
 PRESETS: dict[str, PDGains] = {

@@ -7,7 +7,7 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
 from quadrl import keys
-from quadrl.controllers.laws import PDGains, get_preset, pd_throttle
+from quadrl.controllers.laws import PDGains, check_total_lift, get_preset, pd_throttle
 from quadrl.dynamics.params import ParamValue
 
 
@@ -31,6 +31,9 @@ class PDController(TensorDictModuleBase):
     def __init__(self, gains: PDGains | str = "param_iii", total_lift: ParamValue = 2.0) -> None:
         super().__init__()
         self.gains = get_preset(gains) if isinstance(gains, str) else gains
+        if not isinstance(self.gains, PDGains):
+            raise TypeError(f"PDController.gains must be PDGains or a preset name, got {gains!r}")
+        check_total_lift(total_lift, "PDController.total_lift")
         self.total_lift = total_lift
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:

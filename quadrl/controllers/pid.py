@@ -23,7 +23,7 @@ from tensordict.nn import TensorDictModuleBase
 from torch import Tensor
 
 from quadrl import keys
-from quadrl.controllers.laws import PDGains, mix
+from quadrl.controllers.laws import PDGains, check_total_lift, mix
 from quadrl.dynamics.params import ParamValue, QuadrotorParams
 
 logger = logging.getLogger(__name__)
@@ -181,14 +181,9 @@ class PIDController(TensorDictModuleBase):
             ):
                 raise ValueError(f"PIDController.{name} must be a finite number > 0, got {value!r}")
         self.gains = gains if isinstance(gains, PIDGains) else tuple(table)
-        if isinstance(total_lift, Tensor):
-            if total_lift.ndim == 2 and total_lift.shape[-1] == 1:
-                total_lift = total_lift.squeeze(-1)  # (N, 1) would broadcast to (N, N) in mix
-            if total_lift.ndim > 1:
-                raise ValueError(
-                    f"PIDController.total_lift must be a float or a (N,) tensor, "
-                    f"got shape {tuple(total_lift.shape)}"
-                )
+        check_total_lift(total_lift, "PIDController.total_lift")
+        if isinstance(total_lift, Tensor) and total_lift.ndim == 2:
+            total_lift = total_lift.squeeze(-1)  # (N, 1) would broadcast to (N, N) in mix
         self.total_lift = total_lift
         self.dt = float(dt)
         self.integral_torque_limit = float(integral_torque_limit)

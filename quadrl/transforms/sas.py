@@ -7,7 +7,13 @@ from torchrl.data import Bounded, Composite, TensorSpec
 from torchrl.envs.transforms import Transform
 
 from quadrl import bounds, keys
-from quadrl.controllers.laws import PDGains, get_preset, pd_throttle, sas_throttle
+from quadrl.controllers.laws import (
+    PDGains,
+    check_total_lift,
+    get_preset,
+    pd_throttle,
+    sas_throttle,
+)
 
 
 class StabilityAugmentationTransform(Transform):
@@ -39,8 +45,8 @@ class StabilityAugmentationTransform(Transform):
         if not isinstance(self.gains, PDGains):
             raise TypeError(f"gains must be PDGains or a preset name, got {gains!r}")
         bounds.residual_limit(residual_limit)
-        if total_lift is not None and not 0 < total_lift <= 4:
-            raise ValueError(f"total_lift must be in (0, 4], got {total_lift!r}")
+        if total_lift is not None:
+            check_total_lift(total_lift, "total_lift", tensors=False)
         self.residual_limit = float(residual_limit)
         self._total_lift = total_lift
 

@@ -274,3 +274,31 @@ def test_controller_built_once_follows_the_lift_redrawn_at_resets(dtype):
     # each step's collective is the lift of that step's episode
     episode_lift = ro["action"].sum(-1)
     assert (episode_lift[:, 0] != episode_lift[:, -1]).all()
+
+
+@pytest.mark.parametrize(
+    ("lift", "error", "match"),
+    [
+        (math.nan, ValueError, r"PDController.total_lift must be in \(0, 4\], got nan"),
+        (5.0, ValueError, r"PDController.total_lift must be in \(0, 4\], got 5.0"),
+        (0.0, ValueError, r"must be in \(0, 4\]"),
+        (True, TypeError, "must be a float or a"),
+        ("2.0", TypeError, "must be a float or a"),
+        (torch.tensor([2.0, -1.0]), ValueError, r"must be in \(0, 4\]"),
+        (torch.full((2, 2), 2.0), ValueError, r"shape \(2, 2\)"),
+        (torch.tensor([2, 2]), ValueError, "floating"),
+    ],
+)
+def test_controllers_refuse_a_bad_total_lift_at_construction(lift, error, match):
+    # a NaN or 5.0 lift used to be taken and give NaN or saturated throttles at every step
+    with pytest.raises(error, match=match):
+        PDController("param_iii", total_lift=lift)
+    with pytest.raises(error, match=match.replace("PDController", "PIDController")):
+        PIDController(total_lift=lift)
+
+
+def test_controller_refuses_gains_that_are_not_pd_gains():
+    with pytest.raises(TypeError, match="PDController.gains must be PDGains or a preset name"):
+        PDController(gains=42)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="k_p must be finite numbers"):
+        PDGains(k_p=(True, 0.0, 0.0), k_d=(0.0, 0.0, 0.0))  # a bool is not a gain

@@ -219,3 +219,10 @@ def test_detached_transform_without_lift_raises():
     t = StabilityAugmentationTransform("param_iii")
     with pytest.raises(RuntimeError, match="needs total_lift"):
         _ = t.total_lift
+
+
+@pytest.mark.parametrize("lift", [True, torch.tensor([2.0, 2.0]), "2"])
+def test_explicit_total_lift_must_be_a_number_in_range(lift):
+    # a tensor used to fail with "Boolean value of Tensor ... is ambiguous", True to pass
+    with pytest.raises((TypeError, ValueError), match="total_lift must be"):
+        StabilityAugmentationTransform("param_iii", total_lift=lift)
