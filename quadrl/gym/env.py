@@ -63,6 +63,9 @@ class AttitudeEnv(Env[np.ndarray, np.ndarray]):
         a = np.asarray(action, dtype=np.float32)
         if a.shape != self.action_space.shape:
             raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
+        if self.vector.tensordict is not None and self.vector.ended[0]:
+            # the vector env's own message would point to its reset_mask option
+            raise RuntimeError("the episode has ended (terminated or truncated): call reset()")
         obs, reward, terminated, truncated, info = self.vector.step(a[None])
         return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), _unbatch(info)
 

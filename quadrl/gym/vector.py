@@ -115,6 +115,11 @@ class AttitudeVectorEnv(VectorEnv):
         before the first reset): what was applied (``"applied_action"``) and observed."""
         return self._td
 
+    @property
+    def ended(self) -> np.ndarray:
+        """``(N,)`` bool: the envs whose episode ended on the last step (a copy)."""
+        return self._ended.copy()
+
     # ------------------------------------------------------------------ Gymnasium API
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None

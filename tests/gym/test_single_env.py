@@ -58,3 +58,16 @@ def test_episode_matches_vector_env_and_ends_itself():
     assert trunc  # 5 steps of 0.02 s
     with pytest.raises(ValueError, match=r"shape \(4,\)"):
         env.step(np.zeros(3, np.float32))
+
+
+def test_stepping_an_ended_episode_asks_for_reset():
+    # the message used to be the vector env's, naming its reset_mask option
+    env = AttitudeEnv(episode_length_s=0.04)
+    env.reset(seed=0)
+    hover = np.full(4, 0.5, np.float32)
+    env.step(hover)
+    assert env.step(hover)[3]  # truncated after 2 steps
+    with pytest.raises(RuntimeError, match=r"episode has ended .*: call reset\(\)$"):
+        env.step(hover)
+    env.reset()
+    env.step(hover)
