@@ -5,6 +5,8 @@ Observations, actions and conventions: ``docs/spec.md``.
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -13,13 +15,14 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from tensordict import TensorDictBase
-from torchrl.envs import TransformedEnv
+from torchrl.envs import CatFrames, TransformedEnv
 from torchrl.envs.utils import step_mdp
 
 from quadrl import keys
 from quadrl.config import EnvConfig, SasConfig
 from quadrl.envs.factory import make_env
 from quadrl.gym.config import env_config, sas_config
+from quadrl.transforms.normalization import ReturnScaling
 
 INFO_KEYS = (keys.ATTITUDE, keys.RATES, keys.DESIRED_ATTITUDE, keys.APPLIED_ACTION)
 """Raw physical state reported in ``info`` (rad, rad/s, rad, throttle), see docs/spec.md."""
@@ -43,7 +46,10 @@ class AttitudeVectorEnv(VectorEnv):
 
     - ``NEXT_STEP`` (Gymnasium's default): the step that ends an episode returns its final
       observation; the next step ignores that env's action and returns the reset
-      observation with reward 0 and ``terminated = truncated = False``.
+      observation with reward 0 and ``terminated = truncated = False``. (The torch batch
+      steps as one, so that env takes a step whose result is dropped; its frame history
+      and tracked return are kept, but with ``obs_norm`` or ``reward_scaling`` the
+      batch's running statistics see that step too.)
     - ``SAME_STEP``: the ending step returns the reset observation; the final one is in
       ``info["final_obs"]`` (a dense ``(N, 6)`` array, valid where ``info["_final_obs"]``)
       and its raw state in ``info["final_info"]``. This is TorchRL's own convention.
@@ -169,6 +175,9 @@ class AttitudeVectorEnv(VectorEnv):
         if mode == AutoresetMode.NEXT_STEP and self._ended.any():
             skip = torch.from_numpy(self._ended).to(self.device)
             act = torch.where(skip.unsqueeze(-1), 0.0, act)  # ignored, but must be valid
+            # the batch steps as one, so the ignored envs step too: keep the transforms'
+            # per-env state (frame history, tracked return) of their fresh episodes
+            kept = [(get, get().clone()) for get in self._per_env_state()]
         td_in.set("action", act)
         info: dict[str, Any]
         if mode == AutoresetMode.DISABLED:
@@ -184,6 +193,8 @@ class AttitudeVectorEnv(VectorEnv):
             else:
                 shown, self._td = nxt, root
                 if skip is not None:  # envs that ended last step show their reset state
+                    for get, before in kept:
+                        get()[skip] = before[skip]
                     state = td_in.select(*root.keys())
                     self._td = state.where(skip, root)
                     shown_keys = (keys.OBSERVATION, *INFO_KEYS)
@@ -207,6 +218,22 @@ class AttitudeVectorEnv(VectorEnv):
         self._td = None
 
     # ------------------------------------------------------------------ helpers
+    def _per_env_state(self) -> list[Callable[[], torch.Tensor]]:
+        """Getters of the transforms' per-env buffers (first dim N): the frame history of
+        ``CatFrames`` and the tracked return of ``ReturnScaling``. The running statistics
+        of the observation and return (``obs_norm``, ``reward_scaling``) are shared by the
+        batch, not per env."""
+        getters: list[Callable[[], torch.Tensor]] = []
+        for t in self.torch_env.transform:
+            if isinstance(t, CatFrames):
+                for k in t.in_keys:
+                    name = f"_cat_buffers_{k}"
+                    if not isinstance(getattr(t, name), torch.nn.parameter.UninitializedBuffer):
+                        getters.append(functools.partial(getattr, t, name))
+            elif isinstance(t, ReturnScaling):
+                getters.append(functools.partial(getattr, t, "ret"))
+        return getters
+
     def _obs(self, td: TensorDictBase) -> np.ndarray:
         return td.get(keys.OBSERVATION).detach().cpu().numpy().copy()
 

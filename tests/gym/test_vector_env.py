@@ -218,3 +218,26 @@ def test_bad_step_input():
         envs.step(bad)
     with pytest.raises(ValueError, match="num_envs"):
         AttitudeVectorEnv(0)
+
+
+@pytest.mark.parametrize("extra", [{"history": 3}, {"history": 2, "observe_action": True}])
+def test_next_step_keeps_the_frame_history_of_the_fresh_episode(extra):
+    # NEXT_STEP steps an ended env once more and drops the result: CatFrames' buffer used
+    # to keep that dropped frame, so every later episode began with a wrong history
+    task = {"episode_length_s": 0.1, "init_attitude_range_deg": 5.0, **extra}
+    task["init_rate_range_deg"] = 20.0
+    same = AttitudeVectorEnv(3, autoreset_mode="SameStep", **task)
+    nxt = AttitudeVectorEnv(3, autoreset_mode="NextStep", **task)
+    same.reset(seed=0)
+    nxt.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(3):  # episodes of 5 steps, all envs together
+        for t in range(5):
+            a = rng.uniform(0.4, 0.6, (3, 4)).astype(np.float32)
+            o1, r1, _, tr1, i1 = same.step(a)
+            o2, r2, _, tr2, _ = nxt.step(a)
+            np.testing.assert_array_equal(o2, i1["final_obs"] if t == 4 else o1)
+            np.testing.assert_array_equal(r2, r1)
+        assert tr2.all()
+        o3, r3, *_ = nxt.step(a)  # the ignored step: the reset observation
+        np.testing.assert_array_equal(o3, o1)
