@@ -89,7 +89,7 @@ class QuadrotorParams:
             raise ValueError(f"QuadrotorParams.total_lift must be in (0, 4], got {tl!r}")
         for name in ("dt", "rate_limit", "angle_limit"):
             value = getattr(self, name)
-            if isinstance(value, torch.Tensor) or not isinstance(value, int | float):
+            if isinstance(value, torch.Tensor | bool) or not isinstance(value, int | float):
                 raise TypeError(f"QuadrotorParams.{name} must be a float, got {value!r}")
             _check_value(name, float(value), 0.0, False)
         if self.angle_limit >= math.pi / 2:

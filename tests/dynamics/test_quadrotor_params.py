@@ -58,6 +58,13 @@ def test_bad_dt_raises(dt):
         QuadrotorParams(dt=dt)
 
 
+@pytest.mark.parametrize("field", ["dt", "rate_limit", "angle_limit"])
+def test_bool_numerical_field_raises(field):
+    # True was taken as 1 (a 1 s control step, a 1 rad envelope)
+    with pytest.raises(TypeError, match=f"{field} must be a float, got True"):
+        QuadrotorParams(**{field: True})
+
+
 def test_tensor_dt_raises():
     with pytest.raises(TypeError, match="dt must be a float"):
         QuadrotorParams(dt=torch.tensor(0.02))
