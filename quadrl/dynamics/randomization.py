@@ -71,6 +71,11 @@ def parse_range(name: str, spec: Any, where: str = "randomize") -> Range:
     if dist not in DISTS:
         raise ValueError(f"{where}[{name!r}]: dist must be one of {DISTS}, got {dist!r}")
     low, high = float(parts[0]), float(parts[1])
+    if dist == "log_uniform" and name in INTEGER_FIELDS:  # draw() would ignore it
+        raise ValueError(
+            f"{where}[{name!r}]: an integer field is drawn uniformly over the whole numbers "
+            f"of [low, high]; dist must be 'uniform', got {dist!r}"
+        )
     if dist == "log_uniform" and low <= 0:
         raise ValueError(f"{where}[{name!r}]: log_uniform needs low > 0, got {low!r}")
     for end in (low, high):  # the ends must be valid values of the field

@@ -248,6 +248,8 @@ def test_observed_action_is_the_centred_commanded_throttle():
         ({"randomize": {"motor_tau_rise": (-0.1, 0.1)}}, "motor_tau_rise"),
         ({"randomize": {"inertia_x": (0.0, 0.01, "log_uniform")}}, "log_uniform needs low > 0"),
         ({"randomize": {"arm_length": (0.1, 0.2, "gauss")}}, "dist must be one of"),
+        # whole numbers are drawn uniformly: a log-uniform command delay was silently uniform
+        ({"randomize": {"command_delay": (1, 4, "log_uniform")}}, "dist must be 'uniform'"),
         ({"nonideal": NonidealParams(command_delay=torch.ones(3))}, "nonideal.command_delay"),
     ],
 )
