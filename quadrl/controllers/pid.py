@@ -23,7 +23,7 @@ from tensordict.nn import TensorDictModuleBase
 from torch import Tensor
 
 from quadrl import keys
-from quadrl.controllers.laws import PDGains, mix
+from quadrl.controllers.laws import PDGains, check_total_lift, mix
 from quadrl.dynamics.params import ParamValue, QuadrotorParams
 
 logger = logging.getLogger(__name__)
@@ -139,7 +139,8 @@ class PIDController(TensorDictModuleBase):
     Args:
         gains: one :class:`PIDGains` for all envs, or a sequence of N (one per env; the
             batch must then be ``(N,)`` or broadcast against it).
-        total_lift: T of Eq. (17), a float or a ``(N,)`` tensor.
+        total_lift: T of Eq. (17), a float or a ``(N,)`` tensor (read at every call:
+            ``env.total_lift`` follows a randomised lift redrawn at the env's resets).
         dt: control step of the integral (s).
         integral_torque_limit: bound on ``|k_i I|`` per axis in throttle units (> 0); an
             axis with ``k_i = 0`` keeps ``I = 0``.
@@ -180,14 +181,9 @@ class PIDController(TensorDictModuleBase):
             ):
                 raise ValueError(f"PIDController.{name} must be a finite number > 0, got {value!r}")
         self.gains = gains if isinstance(gains, PIDGains) else tuple(table)
-        if isinstance(total_lift, Tensor):
-            if total_lift.ndim == 2 and total_lift.shape[-1] == 1:
-                total_lift = total_lift.squeeze(-1)  # (N, 1) would broadcast to (N, N) in mix
-            if total_lift.ndim > 1:
-                raise ValueError(
-                    f"PIDController.total_lift must be a float or a (N,) tensor, "
-                    f"got shape {tuple(total_lift.shape)}"
-                )
+        check_total_lift(total_lift, "PIDController.total_lift")
+        if isinstance(total_lift, Tensor) and total_lift.ndim == 2:
+            total_lift = total_lift.squeeze(-1)  # (N, 1) would broadcast to (N, N) in mix
         self.total_lift = total_lift
         self.dt = float(dt)
         self.integral_torque_limit = float(integral_torque_limit)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import math
+import numbers
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -117,6 +118,7 @@ class QuadrotorAttitudeEnv(EnvBase):
     """
 
     _supports_set_state = False
+    total_lift: torch.Tensor  # (N,) in the state dtype, updated in place at redraws
 
     def __init__(
         self,
@@ -147,6 +149,16 @@ class QuadrotorAttitudeEnv(EnvBase):
         dtype: torch.dtype = torch.float32,
     ) -> None:
         bounds.count(num_envs, "num_envs")
+        if not isinstance(dtype, torch.dtype) or not dtype.is_floating_point:
+            # an integer state would fail deep in the first reset's uniform draw
+            raise TypeError(f"dtype must be a floating torch.dtype, got {dtype!r}")
+        for arg, given, cls in (
+            ("params", params, QuadrotorParams),
+            ("nonideal", nonideal, NonidealParams),
+        ):
+            if given is not None and not isinstance(given, cls):
+                raise TypeError(f"{arg} must be a {cls.__name__} or None, got {given!r}")
+        _check_seed(seed)
         super().__init__(device=device, batch_size=torch.Size([num_envs]))
         self.num_envs = num_envs
         self.params = params if params is not None else QuadrotorParams()
@@ -280,7 +292,13 @@ class QuadrotorAttitudeEnv(EnvBase):
         physical = {k: self._param_tensors[k] for k in QuadrotorParams.physical_fields()}
         p = self.params.replace(**physical) if self._varies() else self.params
         self.coefficients = DynamicsCoefficients.from_params(p, self.device, self.state_dtype)
-        self.total_lift = self._param_tensors["total_lift"].to(self.state_dtype)
+        lift = self._param_tensors["total_lift"].to(self.state_dtype)
+        if hasattr(self, "total_lift"):
+            # in place: a controller built with ``total_lift=env.total_lift`` (the PD and
+            # PID baselines) holds this tensor, and must see the lift redrawn at a reset
+            self.total_lift.copy_(lift)
+        else:  # a copy: in float64 ``.to`` returns the parameter tensor itself
+            self.total_lift = lift.clone()
         self.arm_length = self._param_tensors["arm_length"].to(self.state_dtype)
         hover = torch.as_tensor(p.hover_throttle, dtype=self.state_dtype, device=self.device)
         self.hover_throttle = hover.expand(self.num_envs).unsqueeze(-1)  # (N, 1)
@@ -294,15 +312,21 @@ class QuadrotorAttitudeEnv(EnvBase):
     def _range_rad(
         self, name: str, value: float | Sequence[float], limit_deg: float
     ) -> torch.Tensor:
-        t = torch.as_tensor(value, dtype=self.state_dtype, device=self.device)
+        t = self._as_angles(name, value, "one or three half-widths in deg")
         t = t.expand(3) if t.ndim == 0 else t
         if t.shape != (3,):
             raise ValueError(f"{name} must be one or three values, got {value!r}")
         bounds.angle_range(t.tolist(), limit_deg, name, shown=value)
         return torch.deg2rad(t)
 
+    def _as_angles(self, name: str, value: Any, expected: str) -> torch.Tensor:
+        try:
+            return torch.as_tensor(value, dtype=self.state_dtype, device=self.device)
+        except (TypeError, ValueError, RuntimeError):  # a string, None, a ragged list
+            raise ValueError(f"{name}={value!r} is invalid: expected {expected}") from None
+
     def _angles_rad(self, name: str, value: AngleSpec, limit_deg: float) -> torch.Tensor:
-        t = torch.as_tensor(value, dtype=self.state_dtype, device=self.device)
+        t = self._as_angles(name, value, f"angles in deg, shape (3,) or ({self.num_envs}, 3)")
         if t.shape == (3,):
             t = t.expand(self.num_envs, 3)
         if t.shape != (self.num_envs, 3):
@@ -346,6 +370,7 @@ class QuadrotorAttitudeEnv(EnvBase):
 
     # ------------------------------------------------------------------ EnvBase API
     def _set_seed(self, seed: int | None) -> None:
+        _check_seed(seed)
         if seed is None:
             seed = int(torch.empty((), dtype=torch.int64).random_().item())
         self._generator.manual_seed(int(seed))
@@ -862,6 +887,17 @@ class QuadrotorAttitudeEnv(EnvBase):
     def termination_penalty_per_step(self) -> float:
         """Worst in-envelope step reward magnitude used by the automatic penalty."""
         return self.worst_step_reward
+
+
+def _check_seed(seed: Any) -> None:
+    """None or an int that ``torch.Generator.manual_seed`` takes (a float would be truncated,
+    a larger int overflows inside torch)."""
+    if seed is None:
+        return
+    ok = isinstance(seed, numbers.Integral) and not isinstance(seed, bool)
+    bounds.require(
+        ok and -(2**63) <= int(seed) < 2**64, "seed", seed, "None or an int in [-2**63, 2**64)"
+    )
 
 
 def transition(
