@@ -40,7 +40,12 @@ class AttitudeVectorEnv(VectorEnv):
     residual in ``[-residual_limit, residual_limit]`` with SAS (Eq. 14); values outside
     saturate, NaN or inf raise. Rewards (Eq. 18) are float64 like Gymnasium's own vector
     envs. ``info`` holds the raw state (:data:`INFO_KEYS`, each ``(N, k)`` with an all-True
-    ``_key`` mask).
+    ``_key`` mask). With ``obs_norm`` or ``reward_scaling`` in ``env_cfg`` (``regime=disc``)
+    the observation and reward are the training env's normalised ones instead, by running
+    statistics that ``reset(seed=...)`` does not reset: the same seed then gives other
+    numbers later in a process, so Gymnasium's ``check_env`` determinism check fails. A
+    trained policy from such a run normalises its own input and wants the raw observation:
+    leave both keys off (evaluation builds its envs without them).
 
     Autoreset (``metadata["autoreset_mode"]``):
 
