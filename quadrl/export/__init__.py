@@ -12,7 +12,7 @@ from pathlib import Path
 from quadrl.export.c_header import header_text, write_c_header
 from quadrl.export.pipeline import STAGE_CONVERTERS, ExportError, load_spec, spec_from_env
 from quadrl.export.reference import ReferenceController
-from quadrl.export.spec import Affine, ControllerSpec, History, Mlp, Sas
+from quadrl.export.spec import Affine, Clip, ControllerSpec, History, Mlp, Sas
 from quadrl.export.traced import write_onnx, write_torchscript
 
 FORMATS = {"torchscript": ".pt", "onnx": ".onnx", "c": ".h"}
@@ -31,6 +31,7 @@ __all__ = [
     "FORMATS",
     "STAGE_CONVERTERS",
     "Affine",
+    "Clip",
     "ControllerSpec",
     "ExportError",
     "History",

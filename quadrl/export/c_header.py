@@ -21,7 +21,7 @@ from pathlib import Path
 import torch
 
 from quadrl.controllers.laws import PDGains, pd_gain_matrix
-from quadrl.export.spec import Affine, ControllerSpec, History
+from quadrl.export.spec import Affine, Clip, ControllerSpec, History
 
 PER_LINE = 6
 
@@ -64,6 +64,15 @@ def _stage_code(spec: ControllerSpec, stateful: bool) -> tuple[list[str], list[s
                 f" / quadrl_s{j}_div[i] + quadrl_s{j}_add[i];",
                 "    }",
             ]
+            continue
+        if isinstance(st, Clip):
+            body += [f"    /* stage {j}: x = clip(x, low, high) (ClipTransform) */"]
+            body += [f"    for (i = 0; i < {dim}; ++i) {{"]
+            if math.isfinite(st.low):
+                body += [f"        {cur}[i] = fmaxf({cur}[i], {_lit(st.low)});"]
+            if math.isfinite(st.high):
+                body += [f"        {cur}[i] = fminf({cur}[i], {_lit(st.high)});"]
+            body += ["    }"]
             continue
         assert isinstance(st, History) and stateful
         nxt, n_prev = f"x{j + 1}", st.state_dim

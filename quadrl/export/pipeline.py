@@ -1,6 +1,7 @@
-"""A checkpoint to a :class:`~quadrl.export.spec.ControllerSpec`, read from the training
-env's own transform chain, so that observation normalisation or history added to the
-pipeline is exported, or refused by name, never silently dropped."""
+"""A checkpoint to a :class:`~quadrl.export.spec.ControllerSpec`, read from the env's own
+transform chain and the loaded policy, so that observation normalisation (with its clip)
+or history added to the pipeline is exported, or refused by name, never silently
+dropped."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from typing import Any
 import torch
 from torchrl.envs import (
     CatFrames,
+    ClipTransform,
     Compose,
     ObservationNorm,
     RewardSum,
@@ -23,12 +25,21 @@ from torchrl.envs import (
 from torchrl.envs.transforms import VecNormV2
 
 from quadrl import keys
-from quadrl.checkpoint import load_checkpoint, resolve_checkpoint
-from quadrl.envs.factory import make_env
-from quadrl.export.spec import Affine, ControllerSpec, History, Mlp, Sas, Stage, observation_scale
+from quadrl.checkpoint import resolve_checkpoint
+from quadrl.export.spec import (
+    Affine,
+    Clip,
+    ControllerSpec,
+    History,
+    Mlp,
+    Sas,
+    Stage,
+    observation_scale,
+)
 from quadrl.models import GaussianHead
 from quadrl.policies import load_policy
 from quadrl.transforms import StabilityAugmentationTransform
+from quadrl.transforms.normalization import ObservationNormalizer
 
 
 class ExportError(ValueError):
@@ -88,11 +99,19 @@ def _cat_frames(t: Transform, dim: int) -> list[Stage]:
     return [History(int(t.N), dim, str(t.padding), float(t.padding_value))]
 
 
+def _clip(t: Transform, dim: int) -> list[Stage]:
+    assert isinstance(t, ClipTransform)
+    low = -math.inf if t.low is None else float(t.low)
+    high = math.inf if t.high is None else float(t.high)
+    return [Clip(low, high)]
+
+
 STAGE_CONVERTERS: dict[type, StageConverter] = {
     ObservationNorm: _observation_norm,
     VecNorm: _vec_norm,
     VecNormV2: _vec_norm,
     CatFrames: _cat_frames,
+    ClipTransform: _clip,
 }
 """How each observation transform is exported; add an entry to support a new one."""
 
@@ -131,6 +150,12 @@ def spec_from_env(
                     f"{sorted(map(str, touched))}): add a converter to STAGE_CONVERTERS"
                 )
             continue
+        if t.in_keys_inv or t.out_keys_inv:  # e.g. a ClipTransform on the action
+            raise ExportError(
+                f"cannot export the env transform {type(t).__name__} on the action (keys "
+                f"{sorted(map(str, [*t.in_keys_inv, *t.out_keys_inv]))}): only observation "
+                "transforms are exported"
+            )
         if list(t.in_keys) != [key]:
             if key in touched:
                 raise ExportError(f"{type(t).__name__} reads {t.in_keys}: only {key!r} is exported")
@@ -188,26 +213,36 @@ def find_head(module: torch.nn.Module) -> GaussianHead:
     return heads[0]
 
 
+def normalizer_stages(norm: ObservationNormalizer, dim: int) -> list[Stage]:
+    """A loaded policy's frozen observation normalisation (``env.obs_norm``: TorchRL's
+    ``VecNorm`` then its clip, :mod:`quadrl.transforms.normalization`) as stages."""
+    loc, scale = (_per_feature(v, dim) for v in (norm.loc, norm.scale))
+    stages: list[Stage] = [Affine(mul=torch.ones(dim), sub=loc, div=scale, add=torch.zeros(dim))]
+    if math.isfinite(norm.clip):
+        stages.append(Clip(-norm.clip, norm.clip))
+    return stages
+
+
 def load_spec(path: str | Path) -> ControllerSpec:
     """The deterministic controller of a training checkpoint (file or run dir).
 
-    Builds the training env from the checkpoint's config, loads its saved transform state
-    (running normalisation statistics), and reads the actor through
-    :func:`quadrl.policies.load_policy`.
+    Builds the env from the checkpoint's config as :func:`quadrl.policies.load_policy`
+    does (the SAS law and the observation history, no normalisation: the loaded policy
+    carries it, frozen at the checkpoint's statistics) and reads the actor through
+    :func:`~quadrl.policies.load_policy`. The training chain's saved state is not needed:
+    what it holds beyond that (history buffers, return statistics) is per training env.
     """
     ckpt = resolve_checkpoint(path)
     loaded = load_policy(ckpt)
-    payload = load_checkpoint(ckpt)
-    cfg = loaded.config
-    env = make_env(cfg.env, cfg.sas, "cpu", num_envs=1)  # the training chain
-    if "env_transform" in payload:
-        try:
-            env.transform.load_state_dict(payload["env_transform"])
-        except RuntimeError as err:
-            raise ExportError(f"{ckpt}: the saved env transforms do not match: {err}") from None
+    env = loaded.make_env(1)
     head = find_head(loaded.policy)
+    norms = [m for m in loaded.policy.modules() if isinstance(m, ObservationNormalizer)]
+    if len(norms) > 1:
+        raise ExportError(f"{ckpt}: the policy normalises its input {len(norms)} times")
     in_key = loaded.policy.in_keys[0] if len(loaded.policy.in_keys) == 1 else None
     stages, sas = spec_from_env(env, head, in_key)
+    if norms:  # the policy's own first module, on the env's final observation
+        stages += normalizer_stages(norms[0], head_in_dim(head))
     p = env.base_env.params
     meta = {
         "variant": loaded.name,

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import Tensor, nn
 
 from quadrl.controllers.laws import PDGains, pd_gain_matrix
-from quadrl.export.spec import Affine, ControllerSpec, History
+from quadrl.export.spec import Affine, Clip, ControllerSpec, History
 
 
 class ReferenceController(nn.Module):
@@ -76,6 +78,8 @@ class ReferenceController(nn.Module):
             if isinstance(st, Affine):
                 mul, sub, div, add = (getattr(self, n) for n in next(affine))
                 x = (x * mul - sub) / div + add  # ObservationNorm's operation order
+            elif isinstance(st, Clip):
+                x = x.clamp(_bound(st.low), _bound(st.high))  # ClipTransform's clamp
             else:
                 assert state is not None and started is not None
                 prev = state[:, offset : offset + st.state_dim]
@@ -96,6 +100,10 @@ class ReferenceController(nn.Module):
             return throttle
         assert started is not None
         return throttle, torch.cat([torch.ones_like(started), *next_parts], dim=-1)
+
+
+def _bound(v: float) -> float | None:
+    return v if math.isfinite(v) else None
 
 
 def _mlp(layers) -> nn.Sequential:

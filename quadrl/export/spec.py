@@ -5,7 +5,7 @@ The controller maps physical inputs to applied throttles (``docs/spec.md``, "Exp
 controllers")::
 
     x = [attitude_error / angle_limit, rates / rate_limit]     # the env's observation
-    x = stage_k(... stage_1(x))                                 # the checkpoint's transforms
+    x = stage_k(... stage_1(x))                                 # history, normalisation, clip
     a = center + half_width * mlp(x)                            # the actor's mean
     a = a + mix(K_P e + K_D rates, T)   if trained with SAS     # Eqs. 14-17
     u = clip(a, 0, 1)
@@ -52,7 +52,16 @@ class History:
         return (self.frames - 1) * self.in_dim
 
 
-Stage = Affine | History
+@dataclass(frozen=True)
+class Clip:
+    """TorchRL's ``ClipTransform`` (and the clip of ``env.obs_norm``): ``clamp(x, low, high)``
+    on every feature; an infinite bound is no bound."""
+
+    low: float
+    high: float
+
+
+Stage = Affine | History | Clip
 
 
 @dataclass(frozen=True)

@@ -49,9 +49,8 @@ def ckpt_bare(tmp_path_factory) -> Path:
     return scaled_checkpoint(tmp_path_factory.mktemp("bare") / "checkpoint.pt", None, 30.0)
 
 
-@pytest.fixture(scope="session")
-def ckpt_trained(tmp_path_factory) -> Path:
-    """Two iterations of the real training loop (PPO-DWC-PD, 64 envs): its checkpoint."""
+def trained_checkpoint(run_dir: Path, overrides: list[str]) -> Path:
+    """The checkpoint of a tiny run of the real training loop (Hydra overrides)."""
     from hydra import compose, initialize_config_dir
 
     from quadrl.config import register_configs
@@ -62,18 +61,9 @@ def ckpt_trained(tmp_path_factory) -> Path:
     conf = str(Path(__file__).resolve().parents[2] / "conf")
     with initialize_config_dir(config_dir=conf, version_base="1.3"):
         cfg = compose(
-            "config",
-            overrides=[
-                "logger=none",
-                "progress=false",
-                "eval.enabled=false",
-                "env.num_envs=64",
-                "collector.frames_per_batch=1024",
-                "collector.total_frames=2048",
-            ],
+            "config", overrides=["logger=none", "progress=false", "eval.enabled=false", *overrides]
         )
     typed, container, _ = prepare(cfg)
-    run_dir = tmp_path_factory.mktemp("trained")
     # training reroutes TorchRL's logger (quadrl.training.logger); leave it as found for
     # the tests that check that routing
     lg = logging.getLogger("torchrl")
@@ -83,3 +73,29 @@ def ckpt_trained(tmp_path_factory) -> Path:
     finally:
         lg.handlers[:] = saved[0]
         lg.propagate, lg.level = saved[1], saved[2]
+
+
+@pytest.fixture(scope="session")
+def ckpt_trained(tmp_path_factory) -> Path:
+    """Two iterations of the real training loop (PPO-DWC-PD, 64 envs): its checkpoint."""
+    overrides = [
+        "env.num_envs=64",
+        "collector.frames_per_batch=1024",
+        "collector.total_frames=2048",
+    ]
+    return trained_checkpoint(tmp_path_factory.mktemp("trained"), overrides)
+
+
+@pytest.fixture(scope="session")
+def ckpt_history_norm(tmp_path_factory) -> Path:
+    """One iteration of training (8 envs) with observation history, running observation
+    normalisation and return scaling: the transforms whose saved state is per env."""
+    overrides = [
+        "env.num_envs=8",
+        "env.history=2",
+        "env.obs_norm=true",
+        "env.reward_scaling=true",
+        "collector.frames_per_batch=256",
+        "collector.total_frames=256",
+    ]
+    return trained_checkpoint(tmp_path_factory.mktemp("history_norm"), overrides)

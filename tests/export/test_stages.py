@@ -6,18 +6,42 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from torchrl.envs import CatFrames, ClipTransform, Compose, ObservationNorm, TransformedEnv, VecNorm
+from torchrl.envs import (
+    CatFrames,
+    ClipTransform,
+    Compose,
+    ObservationNorm,
+    SignTransform,
+    TransformedEnv,
+    VecNorm,
+)
 from torchrl.envs.transforms import VecNormV2
 
 from quadrl import keys
 from quadrl.config import EnvConfig
 from quadrl.envs.factory import make_base_env, make_sas
-from quadrl.export import ControllerSpec, ExportError, ReferenceController, export, spec_from_env
+from quadrl.export import (
+    Clip,
+    ControllerSpec,
+    ExportError,
+    ReferenceController,
+    export,
+    load_spec,
+    spec_from_env,
+)
 from quadrl.export.pipeline import find_head, mlp_from_head
 from quadrl.export.verify import CController, find_cc, max_error
 from quadrl.gym import sas_config
 from quadrl.models import build_actor
-from quadrl.policies import deterministic_policy
+from quadrl.policies import deterministic_policy, load_policy
+from quadrl.transforms.normalization import observation_normalization
+
+FORMATS = [
+    "torchscript",
+    "onnx",
+    pytest.param("c", marks=pytest.mark.skipif(find_cc() is None, reason="no C compiler")),
+]
+SUFFIX = {"torchscript": "pt", "onnx": "onnx", "c": "h"}
 
 N, T = 128, 24
 TASK = EnvConfig(
@@ -149,10 +173,69 @@ def test_stateful_exports_match_reference(fmt, history_spec, tmp_path):
         np.testing.assert_array_equal(ctrl.step(e + 0.1, r), first)
 
 
-def test_unknown_observation_transform_is_refused_by_name():
-    clip = ClipTransform(in_keys=["observation"], low=-1.0, high=1.0)
-    with pytest.raises(ExportError, match="ClipTransform"):
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_observation_clip_is_exported(fmt, tmp_path):
+    clip = ClipTransform(in_keys=["observation"], low=-0.5, high=0.25)
+    env, policy, spec = build([norm(True), clip], obs_dim=6)
+    assert spec.stages[-1] == Clip(-0.5, 0.25)
+    check_against_pipeline(env, policy, spec)
+    path = export(spec, fmt, tmp_path / f"p.{SUFFIX[fmt]}")
+    assert max_error(spec, fmt, path, n=4000) <= 1e-5
+    # the clip is active on these inputs: without it the throttles differ
+    unclipped = ControllerSpec(spec.stages[:-1], spec.mlp, spec.sas, spec.meta)
+    e, r = torch.full((1, 3), 0.3), torch.full((1, 3), -5.0)
+    with torch.no_grad():
+        diff = ReferenceController(spec)(e, r) - ReferenceController(unclipped)(e, r)
+    assert float(diff.abs().max()) > 1e-3
+
+
+@pytest.mark.filterwarnings("ignore::FutureWarning", "ignore:Support of VecNormV2:UserWarning")
+def test_training_observation_normalization_is_exported():
+    """``env.obs_norm``'s chain (VecNorm, then its clip) in the env itself."""
+    env, policy, _ = build(observation_normalization(clip=1.5), obs_dim=6, spec=False)
+    with torch.no_grad():
+        env.rollout(30, policy, break_when_any_done=False)  # gather statistics
+    env.transform[0].freeze()
+    spec = spec_of(env, policy)
+    assert [type(s).__name__ for s in spec.stages] == ["Affine", "Affine", "Clip"]
+    check_against_pipeline(env, policy, spec)
+
+
+def test_action_clip_is_refused():
+    clip = ClipTransform(in_keys_inv=["action"], low=0.1, high=0.9)
+    with pytest.raises(ExportError, match="ClipTransform on the action"):
         build([clip], obs_dim=6)
+
+
+def test_unknown_observation_transform_is_refused_by_name():
+    with pytest.raises(ExportError, match="SignTransform"):
+        build([SignTransform(in_keys=["observation"])], obs_dim=6)
+
+
+@pytest.mark.filterwarnings("ignore:Support of VecNormV2:UserWarning")
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_checkpoint_with_history_and_obs_norm_is_exported(fmt, ckpt_history_norm, tmp_path):
+    """A training checkpoint whose env held CatFrames, VecNorm and return scaling (saved
+    state per training env): history, then the policy's frozen normalisation and its clip,
+    equal to the loaded policy in its env through resets, in every format."""
+    spec = load_spec(ckpt_history_norm)
+    assert [type(s).__name__ for s in spec.stages] == ["Affine", "History", "Affine", "Clip"]
+    assert spec.state_dim == 6 and spec.sas is not None
+    loaded = load_policy(ckpt_history_norm)
+    env = loaded.make_env(
+        N, episode_length_s=0.2, init_attitude_range_deg=44.0, init_rate_range_deg=150.0
+    )
+    env.set_seed(0)
+    check_against_pipeline(env, loaded.policy, spec)
+    path = export(spec, fmt, tmp_path / f"p.{SUFFIX[fmt]}")
+    assert max_error(spec, fmt, path, n=4000) <= 1e-5
+    # the normalisation matters: without it the throttles differ
+    bare = ControllerSpec(spec.stages[:2], spec.mlp, spec.sas, spec.meta)
+    e, r = torch.full((1, 3), 0.05), torch.full((1, 3), 1.0)
+    with torch.no_grad():
+        a = ReferenceController(spec)(e, r, ReferenceController(spec).initial_state(1))[0]
+        b = ReferenceController(bare)(e, r, ReferenceController(bare).initial_state(1))[0]
+    assert float((a - b).abs().max()) > 1e-4
 
 
 def test_actor_input_size_must_match_pipeline():
