@@ -257,8 +257,10 @@ def _padding_value(spec: ControllerSpec) -> float:
 
 
 def write_c_header(spec: ControllerSpec, path: str | Path) -> Path:
-    """Write :func:`header_text` to ``path`` (include guard from the file name)."""
+    """Write :func:`header_text` to ``path``, its include guard ``QUADRL_<NAME>_H`` from
+    the file name (a valid macro whatever the name starts with, and not a project's own
+    ``POLICY_H``)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(header_text(spec, guard=f"{path.stem}_H"))
+    path.write_text(header_text(spec, guard=f"quadrl_{path.stem}_H"))
     return path

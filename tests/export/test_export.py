@@ -116,6 +116,27 @@ def test_c_header_is_plain_c99(ckpt_sas, tmp_path):
 
 
 @needs_cc
+@pytest.mark.parametrize("name", ["policy.h", "2nd-policy.h"])
+def test_c_header_guard_is_a_valid_macro(name, ckpt_bare, tmp_path):
+    """The include guard comes from the file name: valid C whatever the name starts with,
+    included twice in one unit."""
+    header = export(load_spec(ckpt_bare), "c", tmp_path / name)
+    (tmp_path / "twice.c").write_text(f'#include "{name}"\n#include "{name}"\n')
+    cc = find_cc()
+    assert cc is not None
+    res = subprocess.run(
+        [cc, *CFLAGS, "-Wextra", "-c", "twice.c", "-o", "twice.o"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert res.returncode == 0, res.stderr
+    # prefixed: a project's own policy.h (POLICY_H) does not hide this one
+    guard = re.search(r"#ifndef (\S+)", header.read_text()).group(1)  # type: ignore[union-attr]
+    assert guard.startswith("QUADRL_") and guard.endswith("_H")
+
+
+@needs_cc
 @pytest.mark.parametrize("which", ["ckpt_sas", "ckpt_trained"])
 def test_c_closed_loop_reproduces_pytorch_tracking_rollout(which, request, tmp_path):
     """The C controller, fed the Python dynamics' state through ctypes, flies the paper's
