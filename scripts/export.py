@@ -7,18 +7,23 @@
 Writes the actor's mean with the checkpoint's observation normalisation, the SAS law when
 trained with one and the clip to [0, 1], from physical inputs to rotor throttles; then
 runs it as its users will (``torch.jit.load``, ``onnxruntime``, ``cc`` + ``ctypes``) and
-prints the largest difference to the PyTorch controller. Config: ``ExportConfig``.
+prints the largest difference to the PyTorch controller. The file is written beside
+``out`` and moved there once checked: a failed write or check leaves nothing at ``out``.
+Config: ``ExportConfig``.
 """
 
 from __future__ import annotations
 
+import os
+import shutil
 import sys
+import tempfile
 from pathlib import Path
 
 from hydra import compose, initialize_config_dir
 
 from quadrl.config import ConfigError
-from quadrl.export.config import register_export_config, to_export_config
+from quadrl.export.config import ExportConfig, register_export_config, to_export_config
 
 CONF_DIR = str(Path(__file__).resolve().parents[1] / "conf")
 
@@ -32,29 +37,60 @@ def main(argv: list[str]) -> int:
         print(f"error: {str(err).strip().splitlines()[0]}", file=sys.stderr)
         return 2
     from quadrl.checkpoint import resolve_checkpoint
-    from quadrl.export import ExportError, export, load_spec
-    from quadrl.export.verify import find_cc, max_error
+    from quadrl.export import ExportError
 
     try:
         ckpt = resolve_checkpoint(cfg.checkpoint)  # type: ignore[arg-type]
-        spec = load_spec(ckpt)
+        out = checked_out_path(cfg.out_path(ckpt), ckpt)
+    except (ConfigError, FileNotFoundError, ValueError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    try:  # written and checked beside `out`, then moved there: never a partial file
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    except OSError as err:
+        print(f"error: out={out}: cannot write there ({err.strerror})", file=sys.stderr)
+        return 2
+    try:
+        return _export(cfg, ckpt, out, tmp)
     except (ConfigError, ExportError, FileNotFoundError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    path = export(spec, cfg.format, cfg.out_path(ckpt))
+    except OSError as err:
+        print(f"error: out={out}: cannot write there ({err.strerror})", file=sys.stderr)
+        return 2
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _export(cfg: ExportConfig, ckpt: Path, out: Path, tmp: Path) -> int:
+    from quadrl.export import export, load_spec
+    from quadrl.export.verify import find_cc, max_error
+
+    spec = load_spec(ckpt)
+    path = export(spec, cfg.format, tmp / out.name)
     kind = f"with history ({spec.state_dim} floats of memory)" if spec.stateful else "no memory"
     sas = "with SAS" if spec.sas is not None else "no SAS"
-    print(f"{spec.meta['variant']} ({sas}, {kind}) -> {path}")
-    if cfg.verify:
-        if cfg.format == "c" and find_cc() is None:
-            print("not verified: no C compiler (cc, gcc or clang) on PATH")
-            return 0
+    print(f"{spec.meta['variant']} ({sas}, {kind}) -> {out}")
+    if cfg.verify and cfg.format == "c" and find_cc() is None:
+        print("not verified: no C compiler (cc, gcc or clang) on PATH")
+    elif cfg.verify:
         err = max_error(spec, cfg.format, path, n=cfg.samples)
         print(f"max |throttle - PyTorch| over {cfg.samples} random inputs: {err:.2e}")
         if err > 1e-5:
-            print("error: the export differs from the PyTorch controller by more than 1e-5")
+            print(f"error: the export differs from PyTorch by more than 1e-5: {out} not written")
             return 1
+    os.replace(path, out)
     return 0
+
+
+def checked_out_path(out: Path, checkpoint: Path) -> Path:
+    """``out``, refused when it is a directory or the checkpoint being exported."""
+    if out.is_dir():
+        raise ValueError(f"out={out} is a directory: expected the file to write")
+    if out.exists() and out.resolve() == checkpoint.resolve():
+        raise ValueError(f"out={out} is the checkpoint being exported: choose another file")
+    return out
 
 
 if __name__ == "__main__":

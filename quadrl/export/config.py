@@ -28,7 +28,7 @@ class ExportConfig:
     verify: bool = doc(
         True,
         help="run the export as its users will (torch.jit.load, onnxruntime, cc + ctypes) "
-        "and compare it with the PyTorch controller; exit 1 above 1e-5",
+        "and compare it with the PyTorch controller; above 1e-5: exit 1, nothing written",
     )
     samples: int = doc(10_000, help="random physical inputs of the check", valid="int >= 1")
 

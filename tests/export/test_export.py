@@ -209,3 +209,32 @@ def test_script_bad_input_is_one_line(args, match, capsys):
     assert _script().main(args) == 2
     err = capsys.readouterr().err.strip()
     assert match in err and "\n" not in err, err
+
+
+@pytest.mark.parametrize(
+    ("out", "match"),
+    [
+        ("{run}/checkpoint.pt", "is the checkpoint being exported"),
+        ("{run}", "is a directory"),
+        ("{run}/checkpoint.pt/p.h", "cannot write there"),
+    ],
+    ids=["the-checkpoint", "a-directory", "under-a-file"],
+)
+def test_script_bad_out_is_one_line_and_writes_nothing(out, match, ckpt_bare, capsys):
+    run = ckpt_bare.parent
+    before = {p.name: p.read_bytes() for p in run.iterdir()}
+    args = [f"checkpoint={run}", f"out={out.format(run=run)}", "verify=false"]
+    assert _script().main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert match in err and "\n" not in err, err
+    assert {p.name: p.read_bytes() for p in run.iterdir()} == before  # nothing written
+
+
+def test_script_leaves_no_file_when_the_check_fails(ckpt_bare, tmp_path, monkeypatch, capsys):
+    import quadrl.export.verify as verify
+
+    monkeypatch.setattr(verify, "max_error", lambda *a, **k: 1.0)
+    out = tmp_path / "p.h"
+    assert _script().main([f"checkpoint={ckpt_bare}", f"out={out}", "samples=10"]) == 1
+    assert "not written" in capsys.readouterr().out
+    assert list(tmp_path.iterdir()) == []  # neither the header nor its temporary copy
