@@ -127,6 +127,11 @@ def spec_from_env(
     """Observation stages and SAS of ``env``'s transform chain for an actor reading
     ``in_key``; raises :class:`ExportError` naming any transform it cannot reproduce."""
     base = env.base_env
+    if getattr(base, "observe_action", False):
+        raise ExportError(
+            "the policy reads its previous throttle command (env.observe_action=true): the "
+            "exported controllers take only the attitude error and the rates"
+        )
     p = base.params
     stages: list[Stage] = [observation_scale(p.angle_limit, p.rate_limit)]
     key: Any = keys.OBSERVATION

@@ -256,3 +256,10 @@ def test_per_env_statistics_are_refused():
     vn.freeze()
     with pytest.raises(ExportError, match="differ across envs"):
         spec_of(env, policy)
+
+
+def test_observed_action_is_refused_by_name():
+    env = TransformedEnv(make_base_env(TASK, observe_action=True), Compose())
+    actor = build_actor(env.action_spec, obs_dim=10)
+    with pytest.raises(ExportError, match="env.observe_action=true"):
+        spec_from_env(env, find_head(deterministic_policy(actor)))
