@@ -116,6 +116,27 @@ def test_c_header_is_plain_c99(ckpt_sas, tmp_path):
 
 
 @needs_cc
+@pytest.mark.parametrize("name", ["policy.h", "2nd-policy.h"])
+def test_c_header_guard_is_a_valid_macro(name, ckpt_bare, tmp_path):
+    """The include guard comes from the file name: valid C whatever the name starts with,
+    included twice in one unit."""
+    header = export(load_spec(ckpt_bare), "c", tmp_path / name)
+    (tmp_path / "twice.c").write_text(f'#include "{name}"\n#include "{name}"\n')
+    cc = find_cc()
+    assert cc is not None
+    res = subprocess.run(
+        [cc, *CFLAGS, "-Wextra", "-c", "twice.c", "-o", "twice.o"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert res.returncode == 0, res.stderr
+    # prefixed: a project's own policy.h (POLICY_H) does not hide this one
+    guard = re.search(r"#ifndef (\S+)", header.read_text()).group(1)  # type: ignore[union-attr]
+    assert guard.startswith("QUADRL_") and guard.endswith("_H")
+
+
+@needs_cc
 @pytest.mark.parametrize("which", ["ckpt_sas", "ckpt_trained"])
 def test_c_closed_loop_reproduces_pytorch_tracking_rollout(which, request, tmp_path):
     """The C controller, fed the Python dynamics' state through ctypes, flies the paper's
@@ -188,3 +209,32 @@ def test_script_bad_input_is_one_line(args, match, capsys):
     assert _script().main(args) == 2
     err = capsys.readouterr().err.strip()
     assert match in err and "\n" not in err, err
+
+
+@pytest.mark.parametrize(
+    ("out", "match"),
+    [
+        ("{run}/checkpoint.pt", "is the checkpoint being exported"),
+        ("{run}", "is a directory"),
+        ("{run}/checkpoint.pt/p.h", "cannot write there"),
+    ],
+    ids=["the-checkpoint", "a-directory", "under-a-file"],
+)
+def test_script_bad_out_is_one_line_and_writes_nothing(out, match, ckpt_bare, capsys):
+    run = ckpt_bare.parent
+    before = {p.name: p.read_bytes() for p in run.iterdir()}
+    args = [f"checkpoint={run}", f"out={out.format(run=run)}", "verify=false"]
+    assert _script().main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert match in err and "\n" not in err, err
+    assert {p.name: p.read_bytes() for p in run.iterdir()} == before  # nothing written
+
+
+def test_script_leaves_no_file_when_the_check_fails(ckpt_bare, tmp_path, monkeypatch, capsys):
+    import quadrl.export.verify as verify
+
+    monkeypatch.setattr(verify, "max_error", lambda *a, **k: 1.0)
+    out = tmp_path / "p.h"
+    assert _script().main([f"checkpoint={ckpt_bare}", f"out={out}", "samples=10"]) == 1
+    assert "not written" in capsys.readouterr().out
+    assert list(tmp_path.iterdir()) == []  # neither the header nor its temporary copy
