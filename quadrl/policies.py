@@ -91,6 +91,8 @@ def load_policy(path: str | Path, device: str | torch.device = "cpu") -> LoadedP
     cfg = config_from_checkpoint(payload)
     env = make_env(cfg.env, cfg.sas, "cpu", num_envs=1, track_returns=False, normalize=False)
     actor = build_actor(env.action_spec, input_dims(env)[0], **model_kwargs(cfg.model))
+    if not isinstance(payload.get("actor"), dict):
+        raise CheckpointError(f"checkpoint {path} holds no actor weights (no 'actor' entry)")
     try:
         actor.load_state_dict(payload["actor"])
     except RuntimeError as err:

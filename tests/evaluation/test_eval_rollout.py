@@ -14,6 +14,7 @@ import torch
 from quadrl.config import EnvConfig
 from quadrl.controllers.laws import get_preset
 from quadrl.envs.factory import make_env
+from quadrl.errors import CheckpointError
 from quadrl.evaluation import end_of_training
 from quadrl.evaluation.controllers import PDBaseline, PIDBaseline, PolicyController
 from quadrl.evaluation.rollout import evaluate
@@ -203,3 +204,13 @@ def test_cuda_rollout_matches_cpu(cuda_device, checkpoint_pd):
         np.testing.assert_allclose(
             gpu.trajectories.attitude_deg[alive], cpu.trajectories.attitude_deg[alive], atol=1e-6
         )
+
+
+def test_a_checkpoint_without_actor_weights_is_refused_in_one_line(checkpoint_raw, tmp_path):
+    payload = torch.load(checkpoint_raw, weights_only=False)
+    del payload["actor"]
+    path = tmp_path / "checkpoint.pt"
+    torch.save(payload, path)
+    with pytest.raises(CheckpointError, match="holds no actor weights") as err:
+        load_policy(path)
+    assert "\n" not in str(err.value)
