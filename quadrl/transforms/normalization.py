@@ -150,6 +150,13 @@ class ReturnScaling(Transform):
         return next_tensordict
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase):
+        # a new episode's return starts at 0, also for an env reset before its episode
+        # ended (a full reset mid-episode); envs that ended were zeroed in their last step
+        mask = tensordict.get("_reset", None) if tensordict is not None else None
+        if mask is None:
+            self.ret.zero_()
+        else:
+            self.ret.masked_fill_(mask.reshape(self.ret.shape).to(self.ret.device), 0.0)
         return tensordict_reset
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:

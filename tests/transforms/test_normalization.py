@@ -32,6 +32,22 @@ def test_return_scaling_matches_a_hand_rollout():
     assert float(t.count) == 4 and t.ret[1].item() == pytest.approx(-1.0)
 
 
+def test_return_scaling_starts_a_reset_episode_at_zero_return():
+    # a partial reset (the "_reset" rows) and a full reset zero the tracked return even of
+    # envs whose episode had not ended (SB3's VecNormalize does the same)
+    t = ReturnScaling(3, gamma=0.5)
+    t._step(
+        TensorDict({}, [3]),
+        TensorDict({"reward": torch.ones(3, 1), "done": torch.zeros(3, 1, dtype=torch.bool)}, [3]),
+    )
+    assert t.ret.flatten().tolist() == [1.0, 1.0, 1.0]
+    mask = torch.tensor([[True], [False], [False]])
+    out = t._reset(TensorDict({"_reset": mask}, [3]), TensorDict({}, [3]))
+    assert out.batch_size == (3,) and t.ret.flatten().tolist() == [0.0, 1.0, 1.0]
+    t._reset(TensorDict({}, [3]), TensorDict({}, [3]))
+    assert t.ret.flatten().tolist() == [0.0, 0.0, 0.0]
+
+
 def test_training_env_normalises_and_the_stats_are_in_the_state_dict():
     cfg = EnvConfig(num_envs=32, obs_norm=True, reward_scaling=True)
     env = make_env(cfg, SasConfig(), seed=0)
