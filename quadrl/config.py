@@ -30,6 +30,7 @@ from quadrl.schema import did_you_mean, doc
 __all__ = [
     "ConfigError",
     "TrainConfig",
+    "check_device_available",
     "check_keys",
     "load_train_config",
     "register_configs",
@@ -71,6 +72,27 @@ def check_device(value: Any, key: str = "device") -> None:
         value,
         DEVICE_EXPECTED,
     )
+
+
+def check_device_available(value: Any, key: str = "device") -> None:
+    """:func:`check_device`, and the device exists here: CUDA (and, for ``cuda:N``, a GPU
+    of index N) or MPS available, so that a run fails before it takes a dir rather than at
+    its first tensor."""
+    check_device(value, key)
+    import torch
+
+    kind, _, index = value.partition(":")
+    if kind == "cuda":
+        if not torch.cuda.is_available():
+            raise ConfigError(f"{key}={value!r} is invalid: CUDA is not available on this machine")
+        count = torch.cuda.device_count()
+        if index and int(index) >= count:
+            raise ConfigError(
+                f"{key}={value!r} is invalid: this machine has {count} CUDA device(s) "
+                f"(cuda:0 to cuda:{count - 1})"
+            )
+    if kind == "mps" and not torch.backends.mps.is_available():
+        raise ConfigError(f"{key}={value!r} is invalid: MPS is not available on this machine")
 
 
 _QP = {f.name: f.default for f in dataclasses.fields(QuadrotorParams)}

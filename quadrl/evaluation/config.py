@@ -23,7 +23,7 @@ from quadrl.config import (
     ConfigError,
     EnvConfig,
     SasConfig,
-    check_device,
+    check_device_available,
     check_keys,
     register_configs,
     variant_name,
@@ -240,10 +240,7 @@ def validate(cfg: EvalAppConfig) -> None:
         _check_gains(cfg.controller)
     if cfg.dtype not in DTYPES:
         raise ConfigError(f"dtype={cfg.dtype!r} is invalid: expected one of {tuple(DTYPES)}")
-    device = cfg.device
-    check_device(device)
-    if device.startswith("cuda") and not torch.cuda.is_available():
-        raise ConfigError(f"device={device!r} is not available on this machine (no CUDA)")
+    check_device_available(cfg.device)
     try:
         cfg.metrics.options()
         p = cfg.env.params

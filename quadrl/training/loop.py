@@ -27,7 +27,7 @@ from torchrl.modules import ProbabilisticActor
 from tqdm.auto import tqdm
 
 from quadrl import keys
-from quadrl.config import AlgoConfig, ConfigError, TrainConfig
+from quadrl.config import AlgoConfig, ConfigError, TrainConfig, check_device_available
 from quadrl.envs.factory import collection_env
 from quadrl.errors import CheckpointError
 from quadrl.models import collection_policy
@@ -70,10 +70,9 @@ class TrainResult:
 
 
 def resolve_device(name: str) -> torch.device:
-    device = torch.device(name)
-    if device.type == "cuda" and not torch.cuda.is_available():
-        raise ConfigError(f"device={name!r} is invalid: CUDA is not available on this machine")
-    return device
+    """``name`` as a device of this machine; an unavailable one raises :class:`ConfigError`."""
+    check_device_available(name)
+    return torch.device(name)
 
 
 def train(

@@ -87,6 +87,25 @@ def test_run_dir_names_say_what_is_trained(compose_cfg):
     assert run_dir("algo=ppo_dwc_pd", "sas=none", "seed=3").endswith("_ppo_dwc_seed3")
 
 
+def test_a_device_this_machine_lacks_is_refused_before_any_work(compose_cfg, monkeypatch):
+    import torch
+
+    from quadrl.config import check_device_available
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 2)
+    monkeypatch.setattr(torch.backends.mps, "is_available", lambda: False)
+    check_device_available("cuda:1")
+    with pytest.raises(ConfigError, match=r"device='cuda:2' is invalid: this machine has 2 CUDA"):
+        check_device_available("cuda:2")
+    # an unavailable MPS used to pass and fail at the first tensor, in the run dir it had taken
+    with pytest.raises(ConfigError, match="device='mps' is invalid: MPS is not available"):
+        prepare(compose_cfg("device=mps"))
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    with pytest.raises(ConfigError, match="device='cuda' is invalid: CUDA is not available"):
+        prepare(compose_cfg("device=cuda"))
+
+
 def test_missing_resume_checkpoint_is_reported(compose_cfg, tmp_path):
     with pytest.raises(FileNotFoundError, match="checkpoint not found"):
         prepare(compose_cfg(f"resume={tmp_path / 'nope.pt'}"))
