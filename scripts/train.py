@@ -16,7 +16,7 @@ from omegaconf import DictConfig, open_dict
 
 from quadrl.cli import handle_errors, hydra_errors
 from quadrl.config import register_configs, to_train_config
-from quadrl.rundir import removed_on_failure
+from quadrl.rundir import RunDir, removed_on_failure
 
 register_configs()
 log = logging.getLogger("quadrl")
@@ -28,7 +28,10 @@ def main(cfg: DictConfig) -> None:
     hc = HydraConfig.get()
     run_dir = Path(hc.runtime.output_dir)
     multirun = hc.mode == RunMode.MULTIRUN
-    if not multirun:  # a bad value: refused before the imports below (a sweep job records it)
+    resumed = cfg.resume is not None and (
+        cfg.resume != "auto" or RunDir(run_dir).checkpoint.is_file()
+    )  # a resumed run's config is its stored one plus these overrides: checked by run_job
+    if not multirun and not resumed:  # a bad value: refused before the imports below
         with handle_errors("train.py"), removed_on_failure(run_dir):
             to_train_config(cfg)
     # imported here, not at the top: they pull in TorchRL and SciPy (seconds), and Hydra

@@ -23,7 +23,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from quadrl.checkpoint import load_checkpoint, resolve_checkpoint
 from quadrl.cli import one_line
-from quadrl.config import TrainConfig, flat_value, over_schema, to_train_config
+from quadrl.config import TrainConfig, check_keys, flat_value, over_schema, to_train_config
 from quadrl.errors import ConfigError, RunDirError
 from quadrl.policies import load_policy
 from quadrl.rundir import (
@@ -126,26 +126,28 @@ def plan(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = Non
         ConfigError: a bad value, a differing override, or a budget that cannot be resumed.
         CheckpointError: the checkpoint is missing or unreadable.
     """
-    typed = to_train_config(cfg)
-    resolve_device(typed.device)
-    auto = typed.resume == "auto"
+    check_keys(cfg, TrainConfig)
+    resume = cfg.get("resume")
+    auto = resume == "auto"
     keys = override_keys(overrides)
     run_dir = Path(run_dir)
-    if typed.resume is None:
-        return Plan(typed, _container(cfg), run_dir, "fresh")
-    if auto:
-        if not RunDir(run_dir).checkpoint.is_file():
+    if resume is None or (auto and not RunDir(run_dir).checkpoint.is_file()):
+        typed = to_train_config(cfg)
+        resolve_device(typed.device)
+        if auto:
             fresh = dataclasses.replace(typed, resume=None)  # nothing to load yet
             return Plan(fresh, _container(cfg), run_dir, "fresh", auto=True)
-        ckpt = RunDir(run_dir).checkpoint
-    else:
-        ckpt = resolve_checkpoint(typed.resume)
+        return Plan(typed, _container(cfg), run_dir, "fresh")
+    # a resumed run is the stored config plus the RESUME_OVERRIDABLE overrides: that is what
+    # is validated, not this command's defaults (a budget that fits the run's batch, not the
+    # default one; a device stored in the run that this machine lacks)
+    ckpt = RunDir(run_dir).checkpoint if auto else resolve_checkpoint(resume)
     payload = load_checkpoint(ckpt)
     saved = OmegaConf.create(payload["config"])
     differing = _differing(cfg, saved, keys)
     if differing:
         raise ConfigError(
-            f"resume={typed.resume} continues {ckpt.parent} with its stored config, but "
+            f"resume={resume} continues {ckpt.parent} with its stored config, but "
             f"these overrides differ from it: {'; '.join(differing)}. Only "
             f"{', '.join(RESUME_OVERRIDABLE)} may change on resume"
         )
@@ -167,6 +169,7 @@ def plan(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = Non
             f"and collector.total_frames={total} asks for {n_new}; give a larger "
             "collector.total_frames to train it further"
         )
+    resolve_device(typed.device)  # the run's own device, unless device= was given
     finished = iteration >= n_old
     schedule = LinearDecay.from_checkpoint(payload, typed.optim.lr, n_old)
     if finished and typed.optim.anneal_lr and schedule.lr(iteration) <= 0.0:

@@ -146,6 +146,35 @@ def test_extending_a_finished_run_versions_its_outputs_or_is_refused(compose_cfg
     assert load_checkpoint(const)["iteration"] == 4
 
 
+def test_a_resume_is_checked_against_the_run_it_continues(compose_cfg, tiny, tmp_path, monkeypatch):
+    base = [*tiny, "algo=ppo", "collector.total_frames=4096", "optim.anneal_lr=false"]
+    const = tmp_path / "const"
+    run(compose_cfg(*base), const, [])
+    # the documented extension names only the new budget: it must fit the run's batch
+    # (2048 frames), not the command's default one (32768)
+    more = [f"resume={const}", "collector.total_frames=8192"]
+    typed, _, where = prepare(compose_cfg(*more), more)
+    assert (typed.collector.frames_per_batch, typed.collector.total_frames) == (2048, 8192)
+    assert where == const
+    odd = [f"resume={const}", "collector.total_frames=5000"]
+    with pytest.raises(ConfigError, match="total_frames=5000 is invalid: .*frames_per_batch=2048"):
+        prepare(compose_cfg(*odd), odd)
+    # a run stored with a device this machine lacks: refused before the run is touched
+    payload = torch.load(const / "checkpoint.pt", weights_only=False)
+    payload["config"]["device"] = "cuda"
+    torch.save(payload, const / "checkpoint.pt")
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    files = {
+        p: p.read_bytes() for p in sorted(const.rglob("*")) if p.is_file() and p.name != ".lock"
+    }
+    with pytest.raises(ConfigError, match="device='cuda' is invalid"):
+        run(compose_cfg(*more), tmp_path / "h", more)
+    after = {
+        p: p.read_bytes() for p in sorted(const.rglob("*")) if p.is_file() and p.name != ".lock"
+    }
+    assert after == files, "a refused resume changed the run it would continue"
+
+
 def test_truncated_and_mismatched_checkpoints_give_one_line_errors(compose_cfg, tiny, tmp_path):
     cfg = compose_cfg(*tiny, "algo=ppo", "collector.total_frames=4096")
     run(cfg, tmp_path / "ok", [])
