@@ -32,6 +32,11 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="smoke test: tiny budgets")
     args = ap.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
+    for seed in args.seeds:  # a negative seed would launch every training only to fail
+        if not 0 <= seed < 2**63:
+            ap.error(f"--seeds: {seed} is invalid: expected seeds >= 0 (train.py's seed=)")
+    if len(set(args.seeds)) != len(args.seeds):  # one run per seed: a repeat is counted twice
+        ap.error(f"--seeds {' '.join(map(str, args.seeds))} is invalid: expected distinct seeds")
     for k in ("frames", "nominal_frames"):
         if getattr(args, k) is not None and getattr(args, k) < 1:
             ap.error(f"--{k.replace('_', '-')} must be >= 1, got {getattr(args, k)}")

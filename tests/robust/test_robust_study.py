@@ -74,3 +74,15 @@ def test_a_variant_trains_for_its_configs_budget_unless_the_study_sets_one(tmp_p
     assert "regime=robust" in robust  # whose collector.total_frames is the budget
     assert not [a for a in robust if a.startswith("collector.total_frames=")]
     assert "collector.total_frames=4096" in train_command(spec, "ppo-nominal", 0, tmp_path / "n")
+
+
+@pytest.mark.parametrize(("seeds", "needle"), [(["-1"], "seeds >= 0"), (["1", "1"], "distinct")])
+def test_bad_seeds_are_refused_before_any_training(tmp_path, seeds, needle):
+    out = tmp_path / "robust"
+    cmd = [sys.executable, str(ROOT / "scripts" / "robust_study.py"), "--out", str(out)]
+    res = subprocess.run(
+        [*cmd, "--seeds", *seeds], capture_output=True, text=True, cwd=tmp_path, timeout=300
+    )
+    assert res.returncode == 2, res.stdout[-2000:] + res.stderr[-2000:]
+    assert needle in res.stderr.splitlines()[-1]
+    assert not out.exists(), "a refused study wrote its dir"
