@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -117,3 +118,20 @@ def test_quick_studies_default_to_a_fresh_git_ignored_dir(tmp_path):
     hydra_path(tmp_path / quick_name(tmp_path, now))  # a valid Hydra override value
     assert make_spec(out=tmp_path, quick=True, name="q").name == "q"
     assert make_spec().study_dir == Path("reports") / "paper"
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--name", ""], "--name=''"),
+        (["--regimes", ""], "--regimes=''"),
+        (["--regimes", ","], "--regimes=''"),
+        (["--variants", ""], "variants=()"),
+        (["--quick", "--name", ""], "--name=''"),
+    ],
+)
+def test_an_empty_argument_is_refused_not_read_as_the_default(tmp_path, args, needle):
+    from quadrl.apps.reproduce.cli import parse_args, study_spec
+
+    with pytest.raises(ValueError, match=re.escape(needle)):
+        study_spec(parse_args(["--out", str(tmp_path), *args]))

@@ -93,9 +93,10 @@ def study_spec(args: argparse.Namespace) -> StudySpec:
             "--quick --skip-train needs --name NAME of the quick study to re-report "
             "(each --quick run writes a fresh quick-<date>_<time>)"
         )
-    regimes = tuple(r for r in args.regimes.split(",") if r) if args.regimes else None
+    # an empty --name / --regimes / --variants is refused by the spec, not read as the default
+    regimes = None if args.regimes is None else tuple(r for r in args.regimes.split(",") if r)
     spec = make_spec(args.name, args.out, args.seeds, args.frames, args.jobs, args.quick, regimes)
-    if args.variants:
+    if args.variants is not None:
         spec = replace(spec, variants=tuple(v for v in args.variants.split(",") if v))
     hydra_path(spec.study_dir)
     if args.max_train_s is not None and not args.max_train_s > 0:

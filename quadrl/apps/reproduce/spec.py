@@ -355,7 +355,7 @@ def make_spec(
     if quick:
         out = Path(out) if out is not None else QUICK_OUT
         return StudySpec(
-            name=name or quick_name(out),
+            name=quick_name(out) if name is None else name,
             out=out,
             seeds=seeds if seeds is not None else 2,
             frames=frames if frames is not None else QUICK_FRAMES,
@@ -364,14 +364,14 @@ def make_spec(
             frames_per_batch=QUICK_FRAMES_PER_BATCH,
             train_overrides=TRAIN_OVERRIDES + QUICK_TRAIN_OVERRIDES,
             scenarios=_quick_scenarios(),
-            regimes=regimes or QUICK_REGIMES,
+            regimes=QUICK_REGIMES if regimes is None else regimes,
             variants=QUICK_VARIANTS,
         )
     return StudySpec(
-        name=name or "paper",
+        name="paper" if name is None else name,
         out=Path(out) if out is not None else Path("reports"),
         seeds=seeds if seeds is not None else 10,
         frames=frames,
         jobs=jobs,
-        regimes=regimes or tuple(REGIMES),
+        regimes=tuple(REGIMES) if regimes is None else regimes,
     )
