@@ -2,7 +2,8 @@
 
 Each job of a ``-m`` sweep (``scripts/train.py``, ``scripts/eval.py``) runs under
 :func:`run_isolated`: a job that fails records ``FAILED`` (its one-line reason) and
-``status.json`` in its own dir and the sweep goes on. When the sweep ends,
+``status.json`` in its own dir and the sweep goes on (a job refused a dir that holds another
+run records that under :data:`REFUSED` instead). When the sweep ends,
 :class:`SweepSummary` (a Hydra callback, see ``conf/config.yaml`` and ``conf/eval.yaml``)
 writes ``summary.csv`` and ``summary.md`` in the sweep dir, one row per job, and makes the
 sweep exit with the number of jobs that did not finish.
@@ -31,6 +32,10 @@ log = logging.getLogger(__name__)
 T = TypeVar("T")
 
 OK_STATUSES = ("finished", "skipped")
+REFUSED = ".refused"
+"""``<sweep dir>/.refused/<job dir name>``: a job of this sweep whose dir holds another run
+(or is in use by one) records its refusal here, since it may not write into that dir; the
+sweep's start clears it (:class:`SweepSummary`)."""
 HEAD_COLUMNS = ("job", "status", "overrides")
 TAIL_COLUMNS = ("reason",)
 
@@ -65,8 +70,9 @@ def _record_job_failure(
     status = read_status(job_dir)
     if status is not None and status.get("status") in ("failed", "diverged"):
         return  # recorded by the job itself, in the dir it held
-    if isinstance(err, RunDirError):
-        return  # the dir belongs to another run: touch nothing
+    if isinstance(err, RunDirError):  # the dir belongs to another run: touch nothing in it
+        _record_refusal(job_dir, reason, overrides)
+        return
     rd = RunDir(job_dir, artefacts)
     try:
         rd.acquire()
@@ -81,10 +87,26 @@ def _record_job_failure(
         rd.release()
 
 
+def _record_refusal(job_dir: Path, reason: str, overrides: list[str]) -> None:
+    """Note in the sweep dir that this sweep's job at ``job_dir`` was refused, so that the
+    summary does not report the other run's status as this job's."""
+    record = {"status": "refused", "reason": reason, "overrides": list(overrides)}
+    try:
+        folder = job_dir.parent / REFUSED
+        folder.mkdir(exist_ok=True)
+        (folder / job_dir.name).write_text(json.dumps(record) + "\n")
+    except OSError:
+        log.error("could not record the refusal of %s in its sweep dir", job_dir)
+
+
 def read_status(job_dir: Path) -> dict[str, Any] | None:
     """A job dir's ``status.json``, None if absent or unreadable."""
+    return _read_json(RunDir(job_dir).status)
+
+
+def _read_json(path: Path) -> dict[str, Any] | None:
     try:
-        data = json.loads(RunDir(job_dir).status.read_text())
+        data = json.loads(path.read_text())
     except (OSError, ValueError):
         return None
     return data if isinstance(data, dict) else None
@@ -105,7 +127,7 @@ def collect_jobs(sweep_dir: str | Path, columns: Sequence[str] = ()) -> list[dic
     rows = []
     dirs = [d for d in Path(sweep_dir).iterdir() if d.is_dir() and not d.name.startswith(".")]
     for d in sorted(dirs, key=_job_key):
-        status = read_status(d)
+        status = _read_json(Path(sweep_dir) / REFUSED / d.name) or read_status(d)
         if status is None:
             failed = RunDir(d).failed
             reason = failed.read_text().strip().splitlines()[0] if failed.is_file() else ""
@@ -169,6 +191,7 @@ class SweepSummary(Callback):
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         sweep_dir = Path(str(OmegaConf.select(config, "hydra.sweep.dir"))).absolute()
+        shutil.rmtree(sweep_dir / REFUSED, ignore_errors=True)  # a previous sweep's refusals
         if not sweep_dir.exists():
             # Hydra writes multirun.yaml there before it composes the jobs: a sweep that
             # fails there (a bad override) must not leave that dir, or its new parents, behind

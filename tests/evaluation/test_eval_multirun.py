@@ -93,3 +93,29 @@ def test_an_eval_job_failing_after_it_took_its_dir_records_why(tmp_path, monkeyp
     assert rows[1]["scenario"] == "tracking" and rows[1]["runs"] > 0
     with pytest.raises(RunDirError, match="already holds an evaluation"):  # never overwritten
         evaluate_into(cfg, ok, overrides)
+
+
+def test_a_job_refused_its_dir_is_reported_as_refused_not_as_the_other_run(tmp_path):
+    from omegaconf import OmegaConf
+
+    from quadrl.sweeps import SweepSummary
+
+    sweep = tmp_path / "sweep"
+    job = sweep / "0_job"
+    with RunDir(job, RunDir.TRAIN_ARTEFACTS) as rd:  # a previous sweep's finished job
+        rd.write_json(RunDir.STATUS, {"status": "finished", "overrides": ["seed=0"]})
+    before = (job / "status.json").read_bytes()
+
+    def refused():
+        raise RunDirError(f"run dir {job} already holds a run")
+
+    # the same sweep again: its job 0 is refused that dir, and must not pass for finished
+    assert run_isolated(refused, job, ["seed=0"], RunDir.TRAIN_ARTEFACTS) is None
+    assert (job / "status.json").read_bytes() == before and not (job / "FAILED").exists()
+    rows, bad = write_summary(sweep)
+    assert [r["status"] for r in rows] == ["refused"] and bad == 1
+    assert rows[0]["reason"].startswith("run dir") and rows[0]["overrides"] == "seed=0"
+    # the next sweep into that dir starts with no refusal of its own
+    SweepSummary().on_multirun_start(OmegaConf.create({"hydra": {"sweep": {"dir": str(sweep)}}}))
+    rows, bad = write_summary(sweep)
+    assert [r["status"] for r in rows] == ["finished"] and bad == 0
