@@ -940,7 +940,7 @@ class EvalConfig:
     convergence_seed: int = doc(
         12345,
         help="seed of the start attitudes (the same set in every run)",
-        valid="int",
+        valid="int >= 0",
         source="docs/deviations.md row 37",
     )
 
@@ -957,6 +957,8 @@ class EvalConfig:
             self.convergence_starts,
             "an int >= 1",
         )
+        s = self.convergence_seed  # as seed: a generator's seed, refused by torch beyond 64 bits
+        _require(_int(s) and 0 <= s < 2**63, "eval.convergence_seed", s, "an int >= 0")
 
 
 @dataclass
@@ -975,7 +977,7 @@ class RegimeConfig:
 class TrainConfig:
     """Config of ``scripts/train.py`` (``conf/config.yaml``)."""
 
-    seed: int = doc(0, help="seed of torch and of the env's generator", valid="int")
+    seed: int = doc(0, help="seed of torch and of the env's generator", valid="int >= 0")
     device: str = doc("cpu", help="torch device", valid="cpu, cuda, cuda:N, mps")
     torch_threads: int | None = doc(
         0,

@@ -61,6 +61,9 @@ def test_algo_sets_sas_default_and_explicit_sas_wins(compose_cfg, overrides, var
         ("+reward.alpha=2", "env.alpha"),  # unknown key added with +: nearest key named
         ("+optim.lrr=1", "optim.lr"),
         ("~model", "~model"),  # a removed key would silently fall back to the default
+        # was: a traceback from torch's generator once the first convergence evaluation ran
+        ("eval.convergence_seed=99999999999999999999", "eval.convergence_seed"),
+        ("eval.convergence_seed=-1", "eval.convergence_seed"),  # as seed=: >= 0
     ],
 )
 def test_out_of_range_values_raise_naming_the_key(compose_cfg, override, key):
