@@ -30,6 +30,7 @@ from quadrl.schema import did_you_mean, doc
 __all__ = [
     "ConfigError",
     "TrainConfig",
+    "check_device_available",
     "check_keys",
     "load_train_config",
     "register_configs",
@@ -71,6 +72,27 @@ def check_device(value: Any, key: str = "device") -> None:
         value,
         DEVICE_EXPECTED,
     )
+
+
+def check_device_available(value: Any, key: str = "device") -> None:
+    """:func:`check_device`, and the device exists here: CUDA (and, for ``cuda:N``, a GPU
+    of index N) or MPS available, so that a run fails before it takes a dir rather than at
+    its first tensor."""
+    check_device(value, key)
+    import torch
+
+    kind, _, index = value.partition(":")
+    if kind == "cuda":
+        if not torch.cuda.is_available():
+            raise ConfigError(f"{key}={value!r} is invalid: CUDA is not available on this machine")
+        count = torch.cuda.device_count()
+        if index and int(index) >= count:
+            raise ConfigError(
+                f"{key}={value!r} is invalid: this machine has {count} CUDA device(s) "
+                f"(cuda:0 to cuda:{count - 1})"
+            )
+    if kind == "mps" and not torch.backends.mps.is_available():
+        raise ConfigError(f"{key}={value!r} is invalid: MPS is not available on this machine")
 
 
 _QP = {f.name: f.default for f in dataclasses.fields(QuadrotorParams)}
@@ -918,7 +940,7 @@ class EvalConfig:
     convergence_seed: int = doc(
         12345,
         help="seed of the start attitudes (the same set in every run)",
-        valid="int",
+        valid="int >= 0",
         source="docs/deviations.md row 37",
     )
 
@@ -935,6 +957,8 @@ class EvalConfig:
             self.convergence_starts,
             "an int >= 1",
         )
+        s = self.convergence_seed  # as seed: a generator's seed, refused by torch beyond 64 bits
+        _require(_int(s) and 0 <= s < 2**63, "eval.convergence_seed", s, "an int >= 0")
 
 
 @dataclass
@@ -953,7 +977,7 @@ class RegimeConfig:
 class TrainConfig:
     """Config of ``scripts/train.py`` (``conf/config.yaml``)."""
 
-    seed: int = doc(0, help="seed of torch and of the env's generator", valid="int")
+    seed: int = doc(0, help="seed of torch and of the env's generator", valid="int >= 0")
     device: str = doc("cpu", help="torch device", valid="cpu, cuda, cuda:N, mps")
     torch_threads: int | None = doc(
         0,

@@ -61,6 +61,9 @@ def test_algo_sets_sas_default_and_explicit_sas_wins(compose_cfg, overrides, var
         ("+reward.alpha=2", "env.alpha"),  # unknown key added with +: nearest key named
         ("+optim.lrr=1", "optim.lr"),
         ("~model", "~model"),  # a removed key would silently fall back to the default
+        # was: a traceback from torch's generator once the first convergence evaluation ran
+        ("eval.convergence_seed=99999999999999999999", "eval.convergence_seed"),
+        ("eval.convergence_seed=-1", "eval.convergence_seed"),  # as seed=: >= 0
     ],
 )
 def test_out_of_range_values_raise_naming_the_key(compose_cfg, override, key):
@@ -85,6 +88,25 @@ def test_run_dir_names_say_what_is_trained(compose_cfg):
 
     assert run_dir("algo=ppo_dwc", "sas=param_iii").endswith("_ppo_dwc_pd-param_iii_seed0")
     assert run_dir("algo=ppo_dwc_pd", "sas=none", "seed=3").endswith("_ppo_dwc_seed3")
+
+
+def test_a_device_this_machine_lacks_is_refused_before_any_work(compose_cfg, monkeypatch):
+    import torch
+
+    from quadrl.config import check_device_available
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 2)
+    monkeypatch.setattr(torch.backends.mps, "is_available", lambda: False)
+    check_device_available("cuda:1")
+    with pytest.raises(ConfigError, match=r"device='cuda:2' is invalid: this machine has 2 CUDA"):
+        check_device_available("cuda:2")
+    # an unavailable MPS used to pass and fail at the first tensor, in the run dir it had taken
+    with pytest.raises(ConfigError, match="device='mps' is invalid: MPS is not available"):
+        prepare(compose_cfg("device=mps"))
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    with pytest.raises(ConfigError, match="device='cuda' is invalid: CUDA is not available"):
+        prepare(compose_cfg("device=cuda"))
 
 
 def test_missing_resume_checkpoint_is_reported(compose_cfg, tmp_path):
