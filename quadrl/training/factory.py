@@ -92,9 +92,10 @@ def build_learner(cfg: TrainConfig, device: torch.device) -> Learner:
         privileged_dim=privileged_dim,
     ).to(device)
     loss = make_loss(cfg.algo, actor, critic)
-    # two plain critic calls (obs, next obs), half the vmapped one on CPU: with num_chunks=1
-    # TorchRL calls the critic on each directly, where deactivate_vmap's pseudo-vmap stacks
-    # both inputs and both outputs first (the same values bit for bit, 1.10x faster GAE)
+    # the loop hands GAE its values from one critic pass (loop.compute_advantages); where
+    # GAE computes them itself (make_ppo_trainer's hook), num_chunks=1 makes that two
+    # direct critic calls instead of deactivate_vmap's pseudo-vmap, which stacks both
+    # inputs and both outputs first (the same values bit for bit, 1.10x faster GAE)
     advantage = GAE(
         gamma=cfg.algo.gamma,
         lmbda=cfg.algo.lmbda,
