@@ -452,9 +452,10 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         "loop-gae-flat",
         L,
-        "            gae(batch)\n        return batch.reshape(-1), {}",
+        "            gae_in_one_pass(learner.advantage, batch)\n"
+        "        return batch.reshape(-1), {}",
         "            data = batch.reshape(-1)\n"
-        "            gae(data)\n"
+        "            gae_in_one_pass(learner.advantage, data)\n"
         "        return data, {}",
         LOOP,
         "GAE over the flattened batch: episodes of different envs run into each other",
@@ -754,7 +755,7 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         "train-refusal-late",
         "scripts/train.py",
-        "    if not multirun:  # a bad value: refused before the imports below",
+        "    if not multirun and not resumed:  # a bad value: refused before the imports below",
         "    if False:  # a bad value: refused before the imports below",
         ("tests/training/test_config.py",),
         "a bad value of a single run is checked only after TorchRL is imported",

@@ -46,6 +46,7 @@ from quadrl.config import ConfigError, TrainConfig
 from quadrl.envs.factory import collection_env
 from quadrl.models import collection_policy
 from quadrl.objectives import LOSS_KEYS
+from quadrl.objectives.values import gae_in_one_pass
 from quadrl.training.episodes import EpisodeWindow
 from quadrl.training.factory import build_learner
 from quadrl.training.logger import route_torchrl_logging
@@ -157,8 +158,8 @@ class AdvantageOncePerBatch(TrainerHookBase):
 
     def __call__(self, batch: TensorDictBase) -> TensorDictBase:
         assert self.value_estimator is not None, "register the hook on a trainer first"
-        with torch.no_grad():
-            return self.value_estimator(batch)
+        with torch.no_grad():  # the values of one critic pass, as in quadrl's loop
+            return gae_in_one_pass(self.value_estimator, batch)
 
     def state_dict(self) -> dict[str, Any]:
         return {}  # the critic is saved with the loss; gamma and lambda are configuration

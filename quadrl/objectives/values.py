@@ -23,10 +23,12 @@ from typing import Any
 
 import torch
 from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import set_skip_existing
 from tensordict.utils import NestedKey
 from torch import Tensor
+from torchrl.objectives.value import GAE
 
-__all__ = ["batch_values"]
+__all__ = ["batch_values", "gae_in_one_pass"]
 
 # rows of zeros after the real ones: at least _PAD_MIN, up to a multiple of _PAD_BLOCK (the
 # matrix product's tail block then holds only padding)
@@ -95,6 +97,23 @@ def batch_values(
     next_value[:, :-1] = value[:, 1:]
     next_value[own_row] = out[rows:n_real]
     return value.reshape(*shape, *out.shape[1:]), next_value.reshape(*shape, *out.shape[1:])
+
+
+def gae_in_one_pass(gae: GAE, batch: TensorDictBase) -> TensorDictBase:
+    """TorchRL's ``gae`` over a collected ``(*B, T)`` batch, on the values of
+    :func:`batch_values` (written into ``batch`` as ``gae``'s value keys, which its critic
+    then skips): the same advantages, value targets and values as ``gae(batch)``, with
+    about half the critic rows. A ``gae`` without a value network reads the values
+    already in ``batch``, as TorchRL's does."""
+    critic = gae.value_network
+    if critic is None:
+        return gae(batch)
+    keys = gae.tensor_keys
+    value, next_value = batch_values(batch, critic, keys.value, ("next", keys.done))
+    batch.set(keys.value, value)
+    batch.set(("next", keys.value), next_value)
+    with set_skip_existing(True):
+        return gae(batch)
 
 
 def _next(key: NestedKey) -> NestedKey:

@@ -19,7 +19,7 @@ from typing import Any
 import torch
 from omegaconf import OmegaConf
 from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModule, set_skip_existing
+from tensordict.nn import TensorDictModule
 from torch import Tensor
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacement
@@ -33,7 +33,7 @@ from quadrl.errors import CheckpointError
 from quadrl.models import collection_policy
 from quadrl.objectives import LOSS_KEYS, BatchReuseBuffer, ReuseSampler
 from quadrl.objectives.loss import IS_TRACE
-from quadrl.objectives.values import batch_values
+from quadrl.objectives.values import gae_in_one_pass
 from quadrl.rundir import RunDir
 from quadrl.training.convergence import ConvergenceEvaluator
 from quadrl.training.episodes import EpisodeWindow
@@ -262,12 +262,8 @@ def compute_advantages(
         (``reused_batches``: old batches included, with reuse).
     """
     if reuse is None:
-        gae = learner.advantage
-        with torch.no_grad(), set_skip_existing(True):  # GAE's critic reads the values set here
-            value, next_value = batch_values(batch, learner.critic, gae.tensor_keys.value)
-            batch.set(gae.tensor_keys.value, value)
-            batch.set(("next", gae.tensor_keys.value), next_value)
-            gae(batch)
+        with torch.no_grad():
+            gae_in_one_pass(learner.advantage, batch)
         return batch.reshape(-1), {}
     reuse.add(batch)
     data = reuse.gather(learner.loss.actor_network, learner.loss.critic_network)
