@@ -271,6 +271,22 @@ MUTANTS: tuple[Mutant, ...] = (
         "partial reset: stale entries (the action) kept in the reset rows, not zeroed",
     ),
     Mutant(
+        "env-step-mdp-keeps-reward",
+        E,
+        "root = {k: v for k, v in entries.items() if k not in excluded}",
+        'root = {k: v for k, v in entries.items() if k != "next"}',
+        ENV,
+        "the env's own step_and_maybe_reset carries the done flags and reward into the root",
+    ),
+    Mutant(
+        "env-step-mdp-stale-obs",
+        E,
+        "        for key in from_next:\n",
+        "        for key in from_next[1:]:\n",
+        ENV,
+        "the env's own step_and_maybe_reset leaves the first next entry (the observation) stale",
+    ),
+    Mutant(
         "env-return-no-reward",
         E,
         "reward + 0.0 if prev is None else prev + reward",

@@ -429,6 +429,81 @@ class QuadrotorAttitudeEnv(EnvBase):
             out[key] = torch.zeros(n, 1, dtype=torch.bool, device=dev)
         return out
 
+    def _step_and_maybe_reset(
+        self, tensordict: TensorDictBase
+    ) -> tuple[TensorDictBase, TensorDictBase]:
+        """``EnvBase.step_and_maybe_reset`` (what a collector calls at every step) with the
+        same result bit for bit (tested): the step's output under ``"next"`` of the input,
+        :func:`~torchrl.envs.utils.step_mdp`'s next root and :meth:`maybe_reset`.
+
+        TorchRL's path wraps :meth:`_step` in generic work this env never needs: partial
+        steps, preset ``"next"`` values, the reward's reshape and the done flags' completion
+        (the step writes all three in their spec's shape), and ``step_mdp``'s walk of key
+        trees. Here the next root is built as ``step_mdp`` builds it (the input's entries
+        other than ``"next"``, the done flags and the reward, then the observation and done
+        entries of the step's output), from the key lists TorchRL itself caches for this env
+        (``_StepMDP``, rebuilt when the specs change). Anything out of the ordinary (a
+        non-tensor or nested entry, a ``"_step"`` mask or preset ``"next"``, type checks,
+        post-``step_mdp`` hooks, native auto-reset, another device) takes TorchRL's path.
+        """
+        plan = self._lean_step_plan(tensordict)
+        if plan is None:
+            return super()._step_and_maybe_reset(tensordict)
+        excluded, from_next, reward_shape = plan
+        entries = tensordict._tensordict  # noqa: SLF001 (a TensorDict's dict of entries)
+        if any(not isinstance(v, torch.Tensor) for v in entries.values()):
+            return super()._step_and_maybe_reset(tensordict)
+        next_td = self._step(tensordict)
+        reward = next_td.get("reward", None)
+        flags = next_td.keys()
+        if (
+            reward is None
+            or reward.shape != reward_shape
+            or any(k not in flags for k in _DONE_KEYS)
+        ):
+            next_td = self._step_proc_data(next_td)  # what TorchRL's step does to it
+        tensordict.set("next", next_td)
+        root = {k: v for k, v in entries.items() if k not in excluded}
+        for key in from_next:
+            value = next_td.get(key, None)  # step_mdp lets a spec'd key be absent
+            if value is not None:
+                root[key] = value
+        root_td = TensorDict._new_unsafe(root, batch_size=self.batch_size, device=self.device)
+        return tensordict, self.maybe_reset(root_td)
+
+    def _lean_step_plan(
+        self, tensordict: TensorDictBase
+    ) -> tuple[frozenset, tuple, torch.Size] | None:
+        """What :meth:`_step_and_maybe_reset`'s own path needs (the root keys left out, the
+        keys taken from ``"next"``, the reward's shape), or None where TorchRL's path must
+        run."""
+        if (
+            type(tensordict) is not TensorDict
+            or tensordict.batch_size != self.batch_size
+            or tensordict.device != self.device
+            or self.run_type_checks
+            or self._post_step_mdp_hooks is not None
+            or self.__dict__.get("_torchrl_native_autoreset", False)
+            or "next" in tensordict.keys()  # noqa: SIM118
+            or "_step" in tensordict.keys()  # noqa: SIM118
+        ):
+            return None
+        mdp = self._step_mdp  # TorchRL's cached _StepMDP: cleared when the specs change
+        cached = self.__dict__.get("_lean_plan")
+        if cached is not None and cached[0] is mdp:
+            return cached[1]
+        plan = None
+        trees = (mdp.exclude_from_root, mdp.keys_from_next)
+        if (
+            mdp.keep_other
+            and list(self.reward_keys) == ["reward"]
+            and all(isinstance(k, str) and v is None for tree in trees for k, v in tree.items())
+        ):
+            reward_shape = self.full_reward_spec["reward"].shape
+            plan = (frozenset(mdp.exclude_from_root), tuple(mdp.keys_from_next), reward_shape)
+        self.__dict__["_lean_plan"] = (mdp, plan)
+        return plan
+
     def maybe_reset(self, tensordict: TensorDictBase) -> TensorDictBase:
         """Reset the envs that are done in ``tensordict`` (a :func:`step_mdp` output), as
         ``EnvBase.maybe_reset`` does, with the same result bit for bit (tested).

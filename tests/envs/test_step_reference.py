@@ -626,3 +626,85 @@ def test_a_randomised_airframe_still_reads_its_redraw_on_the_host(monkeypatch):
         m.setattr(torch.Tensor, "__bool__", host_read)
         with pytest.raises(AssertionError, match="read on the host"):
             env.maybe_reset(td.clone(False))
+
+
+# ------------------------------------------- the env's own step_and_maybe_reset, vs TorchRL's
+def _step_both(env, td):
+    """The env's ``step_and_maybe_reset`` and ``EnvBase``'s on clones of ``td`` from the same
+    generator state; both outputs, and the generator left as the env's path leaves it."""
+    from torchrl.envs import EnvBase
+
+    state = env._generator.get_state()
+    params = {k: v.clone() for k, v in env._param_tensors.items()}
+    ours = env.step_and_maybe_reset(td.clone(False))
+    after, new_params = env._generator.get_state(), dict(env._param_tensors)
+    env._generator.set_state(state)
+    env._param_tensors.update({k: v.clone() for k, v in params.items()})
+    env._refresh_coefficients()
+    theirs = EnvBase._step_and_maybe_reset(env, td.clone(False))
+    assert torch.equal(env._generator.get_state(), after)
+    env._param_tensors.update(new_params)
+    env._refresh_coefficients()
+    return ours, theirs
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_own_step_and_maybe_reset_equals_torchrl_bit_for_bit(name):
+    """Step by step over episodes that end (partial resets included): the step's output
+    under ``"next"`` and the next root equal TorchRL's, entry by entry and in the same key
+    order (what the collector stacks), with the policy's entries carried as step_mdp does."""
+    kwargs, sas = _kwargs(name)
+    n = 32
+    env = QuadrotorAttitudeEnv(n, seed=5, **kwargs)
+    if sas:
+        env.fuse_sas(StabilityAugmentationTransform("param_iii"))
+    env.fuse_reward_sum(RewardSum())
+    policy = RandomActions(n, -0.5, 0.5) if sas else RandomActions(n, -0.2, 1.2)
+    td, resets = env.reset(), 0
+    for _ in range(40):
+        td = policy(td).set("sample_log_prob", torch.randn(n))  # an entry only the root has
+        (out, root), (ref_out, ref_root) = _step_both(env, td)
+        for a, b in ((out, ref_out), (root, ref_root)):
+            assert list(a.keys(True, True)) == list(b.keys(True, True))
+            assert_bitwise_equal(a, b)
+        assert "reward" not in root.keys() and "next" not in root.keys()  # noqa: SIM118
+        resets += int(out["next", "done"].sum())
+        td = root
+    assert resets > 0
+
+
+def test_own_step_and_maybe_reset_hands_the_unusual_to_torchrl(monkeypatch):
+    """What the env's path does not handle goes through ``EnvBase``'s: a ``"_step"`` mask,
+    a preset ``"next"``, a nested entry and type checks (each would be wrong or unchecked
+    on the lean path); a spec change rebuilds its key lists."""
+    from torchrl.envs import EnvBase
+
+    n = 8
+    env = QuadrotorAttitudeEnv(n, seed=0)
+    calls = []
+    original = EnvBase._step_and_maybe_reset
+
+    def spy(self, tensordict):
+        calls.append(True)
+        return original(self, tensordict)
+
+    monkeypatch.setattr(EnvBase, "_step_and_maybe_reset", spy)
+    td = env.reset().set("action", torch.full((n, 4), 0.5))
+    env.step_and_maybe_reset(td.clone())
+    assert not calls  # the common case: the env's own path
+    unusual = [
+        td.clone().set("_step", torch.ones(n, dtype=torch.bool)),
+        td.clone().set("next", TensorDict({"extra": torch.zeros(n, 1)}, batch_size=[n])),
+        td.clone().set(("collector", "traj_ids"), torch.arange(n)),
+    ]
+    for case in unusual:
+        env.step_and_maybe_reset(case)
+    assert len(calls) == len(unusual)
+    env.run_type_checks = True
+    env.step_and_maybe_reset(td.clone())
+    assert len(calls) == len(unusual) + 1
+    env.run_type_checks = False
+    env.fuse_reward_sum(RewardSum())  # a new observation entry: new key lists
+    out, root = env.step_and_maybe_reset(env.reset().set("action", torch.full((n, 4), 0.5)))
+    assert "episode_reward" in root.keys()  # noqa: SIM118
+    assert torch.equal(root["episode_reward"], out["next", "reward"])
