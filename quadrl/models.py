@@ -93,7 +93,9 @@ class GaussianHead(nn.Module):
         else:
             out = torch.cat([net(obs) for net in self.nets], dim=-1)
         loc = self.center + self.half_width * out
-        scale = (self.half_width * self.log_std.exp()).expand_as(loc)
+        # contiguous: on the CPU, log and pow of a (B, D) view of a (D,) tensor loop row by
+        # row (40x slower at B = 8192); the copy changes no number and no gradient (tested)
+        scale = (self.half_width * self.log_std.exp()).expand_as(loc).contiguous()
         return loc, scale
 
 

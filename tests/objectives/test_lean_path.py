@@ -173,3 +173,38 @@ def test_collection_policy_without_per_dimension_log_probs():
     assert torch.equal(full["action_log_prob"], joint["action_log_prob"])
     with pytest.raises(ValueError, match="per_dimension=False needs distribution_keys=False"):
         collection_policy(actor, per_dimension=False)
+
+
+@pytest.mark.parametrize("kind", ["clip", "dwc"])
+def test_contiguous_scale_gives_the_expanded_scale_numbers(kind, monkeypatch):
+    """``GaussianHead`` hands out a contiguous ``scale``: on the CPU, ``log`` and ``pow`` of
+    the ``(B, D)`` view of a ``(D,)`` tensor run row by row (a ``B``-fold inner loop of
+    ``D`` elements, 40x slower at B = 8192), which were 7 % of an update. The losses and
+    every gradient are those of the expanded view bit for bit (the copy's backward passes
+    the same accumulated gradient on), which this test checks against the old head."""
+    from quadrl.models import GaussianHead
+
+    torch.manual_seed(0)
+    actor, critic = build_actor(SPEC), build_critic()
+    td = _batch(actor, n=2048)
+    common = {"clip_epsilon": 0.2, "entropy_coeff": 0.01, "critic_coeff": 0.5}
+    cls = LeanClipPPOLoss if kind == "clip" else DimensionWiseClipPPOLoss
+    loss_module = cls(actor, critic, **common, normalize_advantage=True)
+    head = loss_module._lean_head()
+    assert head is not None
+    loc, scale = head(td[keys.OBSERVATION])
+    assert scale.is_contiguous() and scale.shape == loc.shape
+    new, new_grads = _losses_and_grads(loss_module, td, lean=True)
+
+    def expanded(self, obs):
+        out = self.nets[0](obs)
+        loc = self.center + self.half_width * out
+        return loc, (self.half_width * self.log_std.exp()).expand_as(loc)
+
+    monkeypatch.setattr(GaussianHead, "forward", expanded)
+    assert head(td[keys.OBSERVATION])[1].stride()[0] == 0  # the old view
+    old, old_grads = _losses_and_grads(loss_module, td, lean=True)
+    for k in old.keys():  # noqa: SIM118
+        assert torch.equal(old[k], new[k]), k
+    for g_old, g_new in zip(old_grads, new_grads, strict=True):
+        assert torch.equal(g_old.view(torch.int32), g_new.view(torch.int32))
