@@ -49,16 +49,14 @@ def main(argv: list[str]) -> int:
         out.parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     except OSError as err:
-        print(f"error: out={out}: cannot write there ({err.strerror})", file=sys.stderr)
-        return 2
+        return _cannot_write(out, err)
     try:
         return _export(cfg, ckpt, out, tmp)
     except (ConfigError, ExportError, FileNotFoundError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     except OSError as err:
-        print(f"error: out={out}: cannot write there ({err.strerror})", file=sys.stderr)
-        return 2
+        return _cannot_write(out, err)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
@@ -82,6 +80,11 @@ def _export(cfg: ExportConfig, ckpt: Path, out: Path, tmp: Path) -> int:
             return 1
     os.replace(path, out)
     return 0
+
+
+def _cannot_write(out: Path, err: OSError) -> int:
+    print(f"error: out={out}: cannot write there ({err.strerror})", file=sys.stderr)
+    return 2
 
 
 def checked_out_path(out: Path, checkpoint: Path) -> Path:

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from quadrl.dynamics.params import ParamValue
+from quadrl.dynamics.params import MAX_TOTAL_LIFT, ParamValue
 
 
 @dataclass(frozen=True)
@@ -58,16 +58,17 @@ def check_total_lift(value: object, name: str, tensors: bool = True) -> None:
                 f"{name} must be a float or a floating (N,) or (N, 1) tensor, got "
                 f"{value.dtype} of shape {tuple(value.shape)}"
             )
-        ok = bool(torch.isfinite(value).all() and (value > 0).all() and (value <= 4).all())
+        top = MAX_TOTAL_LIFT
+        ok = bool(torch.isfinite(value).all() and (value > 0).all() and (value <= top).all())
         if not ok:
-            raise ValueError(f"{name} must be in (0, 4], got {value}")
+            raise ValueError(f"{name} must be in (0, {top:g}], got {value}")
         return
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         kinds = "a float or a (N,) tensor" if tensors else "a float"
         raise TypeError(f"{name} must be {kinds}, got {value!r}")
     lift = float(value)
-    if not (math.isfinite(lift) and 0 < lift <= 4):
-        raise ValueError(f"{name} must be in (0, 4], got {value!r}")
+    if not (math.isfinite(lift) and 0 < lift <= MAX_TOTAL_LIFT):
+        raise ValueError(f"{name} must be in (0, {MAX_TOTAL_LIFT:g}], got {value!r}")
 
 
 PRESETS: dict[str, PDGains] = {

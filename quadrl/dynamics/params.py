@@ -17,6 +17,8 @@ RATE_LIMIT_DEG = 258.0
 """Default |body rate| clamp (deg/s; Sec. IV): ``QuadrotorParams.rate_limit`` in rad/s."""
 ANGLE_LIMIT_DEG = 45.0
 """Default flight envelope (deg; Sec. IV): ``QuadrotorParams.angle_limit`` in rad."""
+MAX_TOTAL_LIFT = 4.0
+"""Largest T of Eq. (17): the four rotors at full throttle."""
 
 # Fields that may be per-env tensors, with the lower bound each must respect and whether
 # the bound itself is allowed.
@@ -85,8 +87,10 @@ class QuadrotorParams:
             _check_value(name, getattr(self, name), low, inclusive)
         tl = self.total_lift
         tl_max = float(tl.max()) if isinstance(tl, torch.Tensor) else float(tl)
-        if tl_max > 4.0:
-            raise ValueError(f"QuadrotorParams.total_lift must be in (0, 4], got {tl!r}")
+        if tl_max > MAX_TOTAL_LIFT:
+            raise ValueError(
+                f"QuadrotorParams.total_lift must be in (0, {MAX_TOTAL_LIFT:g}], got {tl!r}"
+            )
         for name in ("dt", "rate_limit", "angle_limit"):
             value = getattr(self, name)
             if isinstance(value, torch.Tensor | bool) or not isinstance(value, int | float):

@@ -451,8 +451,6 @@ class QuadrotorAttitudeEnv(EnvBase):
             return super()._step_and_maybe_reset(tensordict)
         excluded, from_next, reward_shape = plan
         entries = tensordict._tensordict  # noqa: SLF001 (a TensorDict's dict of entries)
-        if any(not isinstance(v, torch.Tensor) for v in entries.values()):
-            return super()._step_and_maybe_reset(tensordict)
         next_td = self._step(tensordict)
         reward = next_td.get("reward", None)
         flags = next_td.keys()
@@ -484,8 +482,10 @@ class QuadrotorAttitudeEnv(EnvBase):
             or self.run_type_checks
             or self._post_step_mdp_hooks is not None
             or self.__dict__.get("_torchrl_native_autoreset", False)
-            or "next" in tensordict.keys()  # noqa: SIM118
             or "_step" in tensordict.keys()  # noqa: SIM118
+            # a nested entry (a preset "next" too) or a non-tensor one; after the type check,
+            # so a TensorDict's own dict of entries
+            or any(not isinstance(v, torch.Tensor) for v in tensordict._tensordict.values())
         ):
             return None
         mdp = self._step_mdp  # TorchRL's cached _StepMDP: cleared when the specs change
