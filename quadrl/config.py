@@ -1128,6 +1128,56 @@ def check_keys(cfg: DictConfig, schema: type) -> None:
     walk(cfg, ref, "")
 
 
+_BOOL_SPELLINGS = ("true", "false")
+
+
+def check_override_types(overrides: list[str] | None, schema: type) -> None:
+    """Refuse an override that OmegaConf would coerce into a bool key of ``schema``.
+
+    OmegaConf turns any int (``compile=2``, ``eval.enabled=-1``) and strings such as
+    ``yes``, ``on`` or ``1`` into ``True`` without a word; a bool key here takes ``true`` or
+    ``false`` only (``null`` where the key is optional). Sweeps (``a=true,false``) are
+    checked per job, where each value is single; interpolations are left to OmegaConf.
+
+    Raises:
+        ConfigError: an override of a bool key with another value, or one Hydra cannot
+            parse.
+    """
+    if not overrides:
+        return
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from omegaconf.nodes import BooleanNode
+
+    try:
+        parsed = OverridesParser.create().parse_overrides(list(overrides))
+    except Exception as err:  # the grammar's messages span lines
+        raise ConfigError(" ".join(str(err).split())) from None
+    ref = OmegaConf.structured(schema)
+    for o in parsed:
+        if o.is_delete() or o.is_sweep_override() or o.package is not None:
+            continue
+        node: Any = ref
+        for part in o.key_or_group.split("."):
+            if not isinstance(node, DictConfig):
+                node = None
+                break
+            node = node._get_node(part, validate_access=False)
+            if node is None:
+                break
+        if not isinstance(node, BooleanNode):
+            continue  # a group, an unknown key (check_keys names it) or another type
+        value = o.value()
+        if isinstance(value, bool) or (value is None and node._is_optional()):
+            continue
+        if isinstance(value, str) and (value.lower() in _BOOL_SPELLINGS or "${" in value):
+            continue
+        raise ConfigError(
+            f"{o.key_or_group}={o.get_value_element_as_str()} is invalid: "
+            f"{o.key_or_group} takes true or false"
+            + (" (or null)" if node._is_optional() else "")
+        )
+
+
 def flat_value(value: Any) -> Any:
     """A config value as plain containers (for comparisons and summaries)."""
     if isinstance(value, DictConfig | ListConfig):

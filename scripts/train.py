@@ -15,7 +15,7 @@ from hydra.types import RunMode
 from omegaconf import DictConfig, open_dict
 
 from quadrl.cli import handle_errors, hydra_errors
-from quadrl.config import register_configs, to_train_config
+from quadrl.config import TrainConfig, check_override_types, register_configs, to_train_config
 from quadrl.rundir import RunDir, removed_on_failure
 
 register_configs()
@@ -33,6 +33,7 @@ def main(cfg: DictConfig) -> None:
     )  # a resumed run's config is its stored one plus these overrides: checked by run_job
     if not multirun and not resumed:  # a bad value: refused before the imports below
         with handle_errors("train.py"), removed_on_failure(run_dir):
+            check_override_types(list(hc.overrides.task), TrainConfig)
             to_train_config(cfg)
     # imported here, not at the top: they pull in TorchRL and SciPy (seconds), and Hydra
     # refuses an unknown key or group before main runs, so a typo is answered without them

@@ -776,6 +776,22 @@ MUTANTS: tuple[Mutant, ...] = (
         ("tests/training/test_config.py",),
         "a bad value of a single run is checked only after TorchRL is imported",
     ),
+    Mutant(
+        "bool-override-coerced",
+        "quadrl/config.py",
+        "        if isinstance(value, bool) or (value is None and node._is_optional()):",
+        "        if not isinstance(value, str) or (value is None and node._is_optional()):",
+        ("tests/training/test_config.py",),
+        "an int given to a bool key (compile=2) passes, and OmegaConf reads it as true",
+    ),
+    Mutant(
+        "bool-override-unchecked-in-plan",
+        "quadrl/training/run.py",
+        "    check_override_types(overrides, TrainConfig)\n",
+        "",
+        ("tests/training/test_config.py",),
+        "a sweep's job or a resumed run takes compile=2 as true",
+    ),
 )
 
 

@@ -15,7 +15,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from quadrl.config import flat_value
+from quadrl.config import check_override_types, flat_value
 from quadrl.errors import ConfigError, RunDirError
 from quadrl.evaluation import api
 from quadrl.evaluation.config import DTYPES, EvalAppConfig, to_eval_config
@@ -67,6 +67,7 @@ def evaluate_into(cfg: DictConfig, out_dir: str | Path, overrides: list[str]) ->
     rd = RunDir(out_dir, RunDir.EVAL_ARTEFACTS)
     ours = False  # the dir was taken empty: a failure from here on is recorded in it
     try:
+        check_override_types(overrides, EvalAppConfig)
         app = to_eval_config(cfg)
         env_overrides = explicit_env_overrides(cfg, app, overrides)
         controller, env_cfg = api.build_controller(app, env_overrides)

@@ -23,7 +23,14 @@ from omegaconf import DictConfig, OmegaConf
 
 from quadrl.checkpoint import load_checkpoint, resolve_checkpoint
 from quadrl.cli import one_line
-from quadrl.config import TrainConfig, check_keys, flat_value, over_schema, to_train_config
+from quadrl.config import (
+    TrainConfig,
+    check_keys,
+    check_override_types,
+    flat_value,
+    over_schema,
+    to_train_config,
+)
 from quadrl.errors import ConfigError, RunDirError
 from quadrl.policies import load_policy
 from quadrl.rundir import (
@@ -127,6 +134,7 @@ def plan(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = Non
         CheckpointError: the checkpoint is missing or unreadable.
     """
     check_keys(cfg, TrainConfig)
+    check_override_types(overrides, TrainConfig)
     resume = cfg.get("resume")
     auto = resume == "auto"
     keys = override_keys(overrides)

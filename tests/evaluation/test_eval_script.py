@@ -48,6 +48,7 @@ def test_bad_input_exits_nonzero_without_traceback(tmp_path):
         (["controller=pd", "scenario.initial_attitude_deg=[[1,2]]"], "initial_attitude_deg", 2),
         (["checkpoint=/no/such/run"], "checkpoint not found", 4),
         (["controller=pd", "scenario=nope"], "scenario=nope is invalid", 2),  # Hydra's error
+        (["controller=pd", "plot=2"], "plot=2 is invalid: plot takes true or false", 2),
     ]:
         res = _run(args, tmp_path / "bad")
         assert res.returncode == code, (args, res.stderr)

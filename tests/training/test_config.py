@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from quadrl.config import ConfigError, to_train_config
+from quadrl.config import ConfigError, TrainConfig, check_override_types, to_train_config
 from quadrl.training.run import prepare
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -124,6 +124,10 @@ def test_missing_resume_checkpoint_is_reported(compose_cfg, tmp_path):
         ("optim.lrr=0.1", "did you mean optim.lr", 2),
         ("+reward.alpha=2.0", "did you mean env.alpha", 2),  # Hydra's own hint for a bad key
         ("env.params.dt=-1", "env.params.dt", 2),
+        # OmegaConf would make each of these True without a word
+        ("compile=2", "compile=2 is invalid: compile takes true or false", 2),
+        ("eval.enabled=-1", "eval.enabled=-1 is invalid", 2),
+        ("progress=yes", "progress=yes is invalid", 2),
     ],
 )
 def test_bad_overrides_exit_nonzero_without_traceback_or_dir(override, needle, code, tmp_path):
@@ -145,7 +149,7 @@ def test_bad_overrides_exit_nonzero_without_traceback_or_dir(override, needle, c
     assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr  # exactly one line
 
 
-@pytest.mark.parametrize("override", ["not_a_key=1", "optim.lr=-1", "env.num_envs=0"])
+@pytest.mark.parametrize("override", ["not_a_key=1", "optim.lr=-1", "env.num_envs=0", "compile=2"])
 def test_a_bad_override_is_refused_before_torchrl_and_scipy_are_imported(
     override, tmp_path, refusal
 ):
@@ -153,3 +157,26 @@ def test_a_bad_override_is_refused_before_torchrl_and_scipy_are_imported(
     code, heavy = refusal("train.py", override, f"hydra.run.dir={tmp_path / 'run'}")
     assert (code, heavy) == (2, [])
     assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize(
+    "override",
+    ["compile=2", "compile=1", "compile=0", "eval.enabled=-1", "progress=on", "compile='yes'",
+     "algo.dwc.is_weighted_advantage=1", "compile=1.0"],
+)
+def test_a_bool_key_takes_only_true_or_false(override, compose_cfg, tmp_path):
+    key = override.split("=", 1)[0]
+    with pytest.raises(ConfigError, match=f"^{key}=.* is invalid: {key} takes true or false"):
+        check_override_types([override], TrainConfig)
+    # also where a sweep's job or a resumed run is planned (the overrides reach plan())
+    with pytest.raises(ConfigError, match="takes true or false"):
+        prepare(compose_cfg(), overrides=[override], run_dir=tmp_path)
+
+
+@pytest.mark.parametrize(
+    "override",
+    ["compile=true", "compile=False", "compile='true'", "compile=true,false", "seed=1",
+     "optim.lr=1", "algo=ppo_dwc", "~progress", "+not_a_key=1", "compile=${progress}"],
+)
+def test_true_false_sweeps_and_other_keys_pass_the_bool_check(override):
+    check_override_types([override], TrainConfig)  # raises on a refusal
