@@ -21,6 +21,8 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any, TypeVar
 
+from hydra.types import RunMode
+
 from quadrl.errors import IO_EXIT_CODE, ConfigError, QuadrlError
 from quadrl.schema import did_you_mean
 
@@ -75,6 +77,47 @@ def handle_errors(prog: str) -> Iterator[None]:
         if code is None or debug_enabled():
             raise
         sys.exit(report(err, prog))
+
+
+def require_output_dir(hydra_config: Any) -> None:
+    """Refuse an empty ``hydra.run.dir`` (``hydra.sweep.dir`` with ``-m``): Hydra takes it
+    as the current directory, so ``hydra.run.dir=$OUT`` with ``OUT`` unset would write the
+    run's files among whatever is there. ``hydra.run.dir=.`` says so on purpose. An empty
+    dir on the command line is refused before Hydra creates anything (:func:`hydra_errors`);
+    this is for one set in a config file.
+
+    Raises:
+        ConfigError: the dir is empty or blank.
+    """
+    multirun = hydra_config.mode == RunMode.MULTIRUN
+    key = "hydra.sweep.dir" if multirun else "hydra.run.dir"
+    given = hydra_config.sweep.dir if multirun else hydra_config.run.dir
+    if given is None or not str(given).strip():
+        raise _empty_output_dir(key, given)
+
+
+def _empty_output_dir(key: str, given: Any) -> ConfigError:
+    return ConfigError(
+        f"{key}={given!r} is invalid: give the output dir (. for the current directory)"
+    )
+
+
+def _empty_output_dir_override() -> ConfigError | None:
+    """The refusal of an empty output dir given on the command line, or None."""
+    multirun = any(a in ("-m", "--multirun") for a in sys.argv[1:])
+    arg = _override_for("hydra.sweep.dir" if multirun else "hydra.run.dir")
+    if arg is None:
+        return None
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    try:
+        override = OverridesParser.create().parse_override(arg)
+    except Exception:  # Hydra reports an override it cannot parse
+        return None
+    value = override.value()
+    if isinstance(value, str) and not value.strip():
+        return _empty_output_dir(override.key_or_group, value)
+    return None
 
 
 def call(fn: Callable[[], T], prog: str) -> T:
@@ -267,6 +310,9 @@ def hydra_errors(prog: str) -> Callable[[Callable[[], None]], Callable[[], None]
     def wrap(entry: Callable[[], None]) -> Callable[[], None]:
         @functools.wraps(entry)
         def wrapped() -> None:
+            refusal = _empty_output_dir_override()  # before Hydra writes into the cwd
+            if refusal is not None:
+                sys.exit(report(refusal, prog))
             with _hydra_reporting(prog):
                 entry()
 

@@ -22,7 +22,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from quadrl.cli import handle_errors, hydra_errors
+from quadrl.cli import handle_errors, hydra_errors, require_output_dir
 from quadrl.evaluation.config import register_eval_configs
 
 register_eval_configs()
@@ -36,6 +36,8 @@ def main(cfg: DictConfig) -> None:
     from quadrl.sweeps import run_isolated
 
     hc = HydraConfig.get()
+    with handle_errors("eval.py"):
+        require_output_dir(hc)
     out_dir = Path(hc.runtime.output_dir)
     overrides = list(hc.overrides.task)
     if hc.mode == RunMode.MULTIRUN:  # a failed job is recorded in its dir and the sweep goes on

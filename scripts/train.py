@@ -14,7 +14,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig, open_dict
 
-from quadrl.cli import handle_errors, hydra_errors
+from quadrl.cli import handle_errors, hydra_errors, require_output_dir
 from quadrl.config import TrainConfig, check_override_types, register_configs, to_train_config
 from quadrl.rundir import RunDir, removed_on_failure
 
@@ -26,6 +26,8 @@ log = logging.getLogger("quadrl")
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 def main(cfg: DictConfig) -> None:
     hc = HydraConfig.get()
+    with handle_errors("train.py"):
+        require_output_dir(hc)
     run_dir = Path(hc.runtime.output_dir)
     multirun = hc.mode == RunMode.MULTIRUN
     resumed = cfg.resume is not None and (

@@ -45,6 +45,10 @@ def test_scripts_report_hydra_failures_in_one_line_with_their_exit_code(tmp_path
         ([evaluate, "hydra.run.dir=/proc", "controller=pd"], IO_EXIT_CODE, "/proc"),
         # Hydra composes every job of a sweep before it launches any: stop, leave no dir
         ([train, "-m", "algo=ppo,nope", "hydra.sweep.dir=made/sweep"], 2, "algo=nope is invalid"),
+        # an empty output dir would be the cwd (an unset $OUT): refused before Hydra writes
+        ([train, "hydra.run.dir=", *FAST], 2, "hydra.run.dir='' is invalid"),
+        ([train, "-m", "seed=0,1", "hydra.sweep.dir=''", *FAST], 2, "hydra.sweep.dir='' is inv"),
+        ([evaluate, "hydra.run.dir=''", "controller=pd"], 2, "hydra.run.dir='' is invalid"),
     ]
     procs = [
         subprocess.Popen(
@@ -183,3 +187,19 @@ def test_plotting_refuses_an_unwritable_output_before_reading_anything(tmp_path,
     assert len(err) == 2 and all(line.startswith("error: cannot write the figure") for line in err)
     assert main(["mae", missing_input, "-o", str(tmp_path / "new" / "fig.png")]) == 2
     assert not (tmp_path / "new").exists(), "the probe made the missing output dir"
+
+
+@pytest.mark.parametrize(("mode", "run", "sweep"), [("RUN", "", "s"), ("RUN", "  ", "s"), ("MULTIRUN", "r", "")])
+def test_an_empty_output_dir_from_a_config_file_is_refused(mode, run, sweep):
+    from types import SimpleNamespace
+
+    from hydra.types import RunMode
+
+    hc = SimpleNamespace(
+        mode=RunMode[mode], run=SimpleNamespace(dir=run), sweep=SimpleNamespace(dir=sweep)
+    )
+    key = "hydra.sweep.dir" if mode == "MULTIRUN" else "hydra.run.dir"
+    with pytest.raises(ConfigError, match=f"^{key}=.* is invalid: give the output dir"):
+        cli.require_output_dir(hc)
+    hc.run.dir = hc.sweep.dir = "."  # the current directory, on purpose
+    cli.require_output_dir(hc)
