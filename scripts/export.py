@@ -22,7 +22,7 @@ from pathlib import Path
 
 from hydra import compose, initialize_config_dir
 
-from quadrl.config import ConfigError
+from quadrl.config import ConfigError, check_override_types
 from quadrl.export.config import ExportConfig, register_export_config, to_export_config
 
 CONF_DIR = str(Path(__file__).resolve().parents[1] / "conf")
@@ -31,6 +31,7 @@ CONF_DIR = str(Path(__file__).resolve().parents[1] / "conf")
 def main(argv: list[str]) -> int:
     register_export_config()
     try:
+        check_override_types(argv, ExportConfig)  # verify=2 is not true
         with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
             cfg = to_export_config(compose("export_schema", overrides=argv))
     except Exception as err:  # Hydra's override errors span lines; keep the first
@@ -66,14 +67,14 @@ def _export(cfg: ExportConfig, ckpt: Path, out: Path, tmp: Path) -> int:
     from quadrl.export.verify import find_cc, max_error
 
     spec = load_spec(ckpt)
-    path = export(spec, cfg.format, tmp / out.name)
+    path = export(spec, cfg.format, tmp / out.name, c_prefix=cfg.c_prefix)
     kind = f"with history ({spec.state_dim} floats of memory)" if spec.stateful else "no memory"
     sas = "with SAS" if spec.sas is not None else "no SAS"
     print(f"{spec.meta['variant']} ({sas}, {kind}) -> {out}")
     if cfg.verify and cfg.format == "c" and find_cc() is None:
         print("not verified: no C compiler (cc, gcc or clang) on PATH")
     elif cfg.verify:
-        err = max_error(spec, cfg.format, path, n=cfg.samples)
+        err = max_error(spec, cfg.format, path, n=cfg.samples, c_prefix=cfg.c_prefix)
         print(f"max |throttle - PyTorch| over {cfg.samples} random inputs: {err:.2e}")
         if err > 1e-5:
             print(f"error: the export differs from PyTorch by more than 1e-5: {out} not written")

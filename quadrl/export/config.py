@@ -9,6 +9,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
 from quadrl.config import ConfigError
+from quadrl.export.c_header import DEFAULT_PREFIX, check_prefix
 from quadrl.schema import doc
 
 FORMAT_SUFFIX = {"torchscript": ".pt", "onnx": ".onnx", "c": ".h"}
@@ -31,6 +32,13 @@ class ExportConfig:
         "and compare it with the PyTorch controller; above 1e-5: exit 1, nothing written",
     )
     samples: int = doc(10_000, help="random physical inputs of the check", valid="int >= 1")
+    c_prefix: str = doc(
+        DEFAULT_PREFIX,
+        help="format=c: the prefix of every name the header defines (quadrl_act, "
+        "quadrl_context... and the QUADRL_ macros, in capitals), so that two exported "
+        "controllers can be compiled into one program",
+        valid="a C identifier starting with a letter; the default with other formats",
+    )
 
     def __post_init__(self) -> None:
         if self.checkpoint is None:
@@ -43,6 +51,14 @@ class ExportConfig:
             )
         if isinstance(self.samples, bool) or not isinstance(self.samples, int) or self.samples < 1:
             raise ConfigError(f"samples={self.samples!r} is invalid: expected an int >= 1")
+        try:
+            check_prefix(self.c_prefix)
+        except ValueError as err:
+            raise ConfigError(str(err)) from None
+        if self.format != "c" and self.c_prefix != DEFAULT_PREFIX:
+            raise ConfigError(
+                f"c_prefix={self.c_prefix!r} applies to format=c only, not format={self.format}"
+            )
 
     def out_path(self, checkpoint_file: Path) -> Path:
         if self.out is not None:

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from quadrl.export.c_header import DEFAULT_PREFIX, check_prefix
 from quadrl.export.reference import ReferenceController
 from quadrl.export.spec import ControllerSpec
 
@@ -117,7 +118,14 @@ class CController:
     ``ctypes``; :meth:`act` (stateless) or :meth:`reset`/:meth:`step` (with history) on
     batches of ``(n, 3)`` float32 inputs."""
 
-    def __init__(self, header: str | Path, stateful: bool, build_dir: str | Path | None = None):
+    def __init__(
+        self,
+        header: str | Path,
+        stateful: bool,
+        build_dir: str | Path | None = None,
+        prefix: str = DEFAULT_PREFIX,
+    ):
+        check_prefix(prefix)
         cc = find_cc()
         if cc is None:
             raise RuntimeError("no C compiler (cc, gcc or clang) on PATH")
@@ -125,16 +133,21 @@ class CController:
         self._tmp = None if build_dir is not None else tempfile.TemporaryDirectory()
         out = Path(build_dir if build_dir is not None else self._tmp.name)  # type: ignore[union-attr]
         src = out / "quadrl_ctypes.c"
-        src.write_text(_WRAPPER.format(header=header, body=_STATEFUL if stateful else _STATELESS))
+        body = (_STATEFUL if stateful else _STATELESS).replace("quadrl_", f"{prefix}_")
+        src.write_text(_WRAPPER.format(header=header, body=body))
         lib = out / "libquadrl_ctypes.so"
         cmd = [cc, *CFLAGS, "-O2", "-shared", "-fPIC", str(src), "-o", str(lib), "-lm"]
         res = subprocess.run(cmd, capture_output=True, text=True)
         if res.returncode != 0:
             raise RuntimeError(f"{' '.join(cmd)} failed:\n{res.stderr}")
         self.lib = ctypes.CDLL(str(lib))
+        self._prefix = prefix
         self.stateful = stateful
         self._ctx: ctypes.Array | None = None
         self._n = 0
+
+    def _fn(self, name: str):
+        return getattr(self.lib, f"{self._prefix}_{name}")
 
     @staticmethod
     def _f(a: np.ndarray):
@@ -146,21 +159,21 @@ class CController:
         n = err.shape[0]
         u = np.zeros((n, 4), np.float32)
         e, r = np.ascontiguousarray(err, np.float32), np.ascontiguousarray(rates, np.float32)
-        self.lib.quadrl_act_batch(ctypes.c_int(n), self._f(e), self._f(r), self._f(u))
+        self._fn("act_batch")(ctypes.c_int(n), self._f(e), self._f(r), self._f(u))
         return u
 
     def reset(self, n: int) -> None:
-        size = self.lib.quadrl_context_size()
+        size = self._fn("context_size")()
         self._ctx = (ctypes.c_char * (size * n))()
         self._n = n
-        self.lib.quadrl_init_batch(ctypes.c_int(n), self._ctx)
+        self._fn("init_batch")(ctypes.c_int(n), self._ctx)
 
     def step(self, err: np.ndarray, rates: np.ndarray) -> np.ndarray:
         if self._ctx is None or err.shape[0] != self._n:
             raise RuntimeError("call reset(n) first, with n = the batch size")
         u = np.zeros((self._n, 4), np.float32)
         e, r = np.ascontiguousarray(err, np.float32), np.ascontiguousarray(rates, np.float32)
-        self.lib.quadrl_step_batch(
+        self._fn("step_batch")(
             ctypes.c_int(self._n), self._ctx, self._f(e), self._f(r), self._f(u)
         )
         return u
@@ -173,10 +186,16 @@ class CController:
         return np.stack([self.step(e, r) for e, r in zip(err, rates, strict=True)])
 
 
-def max_error(spec: ControllerSpec, fmt: str, path: str | Path, n: int = 10_000) -> float:
+def max_error(
+    spec: ControllerSpec,
+    fmt: str,
+    path: str | Path,
+    n: int = 10_000,
+    c_prefix: str = DEFAULT_PREFIX,
+) -> float:
     """Largest absolute throttle difference between the export at ``path`` and the
     reference on :func:`random_inputs` (sequences of 20 steps for a controller with
-    history)."""
+    history); ``c_prefix``: the names of a C header."""
     steps = 20 if spec.stateful else 1
     err, rates = random_inputs(spec, n if steps == 1 else max(1, n // steps), steps=steps)
     want = reference_rollout(spec, err, rates)
@@ -188,7 +207,7 @@ def max_error(spec: ControllerSpec, fmt: str, path: str | Path, n: int = 10_000)
             init = ReferenceController(spec).initial_state(err.shape[1]).numpy()
         got = run_onnx(path, err, rates, init)
     elif fmt == "c":
-        got = CController(path, spec.stateful).rollout(err, rates)
+        got = CController(path, spec.stateful, prefix=c_prefix).rollout(err, rates)
     else:
         raise ValueError(f"unknown format {fmt!r}")
     return float(np.abs(got - want).max())

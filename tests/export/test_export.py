@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import importlib.util
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -137,6 +138,58 @@ def test_c_header_guard_is_a_valid_macro(name, ckpt_bare, tmp_path):
 
 
 @needs_cc
+def test_two_prefixed_headers_link_into_one_program(ckpt_sas, ckpt_bare, tmp_path):
+    """``c_prefix`` renames every name of the header (functions, arrays, macros, guard), so
+    two controllers compile side by side (C99 and C++); each still gives its reference's
+    throttles through its own names."""
+    a = export(load_spec(ckpt_sas), "c", tmp_path / "policy.h", c_prefix="rollctl")
+    b = export(load_spec(ckpt_bare), "c", tmp_path / "policy_b.h")  # the default prefix
+    text = a.read_text()
+    code = text[text.index("#ifndef"):]
+    assert not re.search(r"\bquadrl_|\bQUADRL_", code), "a name kept the default prefix"
+    assert "#ifndef ROLLCTL_POLICY_H" in code and "#define ROLLCTL_ANGLE_LIMIT_RAD" in code
+    assert "static inline void rollctl_act(" in code
+    main = (
+        '#include "policy.h"\n#include "policy_b.h"\nint main(void) {\n'
+        "    float e[3] = {0.1f, -0.2f, 0.3f}, r[3] = {1.0f, 0.0f, -1.0f}, u[4], v[4];\n"
+        "    rollctl_act(e, r, u);\n    quadrl_act(e, r, v);\n"
+        "    return (ROLLCTL_RATE_LIMIT_RAD_S > 0.0f && u[0] != v[0]) ? 0 : 1;\n}\n"
+    )
+    (tmp_path / "two.c").write_text(main)
+    cc = find_cc()
+    assert cc is not None
+    builds = {"two": [cc, *CFLAGS, "-Wextra", "two.c", "-o", "two", "-lm"]}
+    if shutil.which("g++"):  # and from C++ (the names are static: no extern "C" needed)
+        (tmp_path / "two.cpp").write_text(main)
+        builds["two_cpp"] = ["g++", "-Wall", "-Wextra", "-Werror", "two.cpp", "-o", "two_cpp"]
+    for exe, cmd in builds.items():
+        res = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path)
+        assert res.returncode == 0, (cmd, res.stderr)
+        assert subprocess.run([str(tmp_path / exe)]).returncode == 0, exe
+    err, rates = random_inputs(load_spec(ckpt_sas), 2000)
+    got = CController(a, stateful=False, prefix="rollctl").act(err, rates)
+    want = reference_rollout(load_spec(ckpt_sas), err, rates)
+    assert np.abs(got - want).max() <= TOL
+    with pytest.raises(RuntimeError, match="quadrl_act"):  # the default names are not there
+        CController(a, stateful=False)
+
+
+@needs_cc
+def test_a_checkpoint_path_with_a_comment_end_still_compiles(ckpt_bare, tmp_path):
+    spec = load_spec(ckpt_bare)
+    spec.meta["checkpoint"] = "/runs/a*/b/checkpoint.pt"  # "*/" would end the comment
+    header = export(spec, "c", tmp_path / "p.h")
+    assert "/runs/a* /b/checkpoint.pt" in header.read_text()
+    (tmp_path / "u.c").write_text('#include "p.h"\n')
+    cc = find_cc()
+    assert cc is not None
+    res = subprocess.run(
+        [cc, *CFLAGS, "-c", "u.c", "-o", "u.o"], capture_output=True, text=True, cwd=tmp_path
+    )
+    assert res.returncode == 0, res.stderr
+
+
+@needs_cc
 @pytest.mark.parametrize("which", ["ckpt_sas", "ckpt_trained"])
 def test_c_closed_loop_reproduces_pytorch_tracking_rollout(which, request, tmp_path):
     """The C controller, fed the Python dynamics' state through ctypes, flies the paper's
@@ -203,6 +256,11 @@ def test_script_writes_and_verifies(fmt, ckpt_trained, capsys):
         (["checkpoint=X", "format=tflite"], "format='tflite'"),
         (["checkpoint=X", "fromat=c"], "fromat"),
         (["checkpoint=X", "samples=0"], "samples=0"),
+        (["checkpoint=X", "verify=2"], "verify=2 is invalid: verify takes true or false"),
+        (["checkpoint=X", "c_prefix=_ctl"], "c_prefix='_ctl' is invalid: expected a C identifier"),
+        (["checkpoint=X", "c_prefix=2ctl"], "c_prefix='2ctl' is invalid"),
+        (["checkpoint=X", "c_prefix='my ctl'"], "c_prefix='my ctl' is invalid"),
+        (["checkpoint=X", "format=onnx", "c_prefix=ctl"], "c_prefix='ctl' applies to format=c"),
     ],
 )
 def test_script_bad_input_is_one_line(args, match, capsys):

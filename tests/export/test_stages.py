@@ -171,6 +171,11 @@ def test_stateful_exports_match_reference(fmt, history_spec, tmp_path):
         ctrl.step(e - 0.3, r)
         ctrl.reset(2)  # init forgets the history
         np.testing.assert_array_equal(ctrl.step(e + 0.1, r), first)
+        # another prefix renames the context type, its macros and entry points too
+        other = export(history_spec, "c", tmp_path / "h2.h", c_prefix="hist")
+        text = other.read_text()
+        assert "} hist_context;" in text and "#define HIST_HISTORY_FLOATS" in text
+        assert max_error(history_spec, "c", other, n=2_000, c_prefix="hist") <= 1e-5
 
 
 @pytest.mark.parametrize("fmt", FORMATS)
