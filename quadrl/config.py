@@ -1173,8 +1173,7 @@ def check_override_types(overrides: list[str] | None, schema: type) -> None:
             continue
         raise ConfigError(
             f"{o.key_or_group}={o.get_value_element_as_str()} is invalid: "
-            f"{o.key_or_group} takes true or false"
-            + (" (or null)" if node._is_optional() else "")
+            f"{o.key_or_group} takes true or false" + (" (or null)" if node._is_optional() else "")
         )
 
 

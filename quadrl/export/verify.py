@@ -173,9 +173,7 @@ class CController:
             raise RuntimeError("call reset(n) first, with n = the batch size")
         u = np.zeros((self._n, 4), np.float32)
         e, r = np.ascontiguousarray(err, np.float32), np.ascontiguousarray(rates, np.float32)
-        self._fn("step_batch")(
-            ctypes.c_int(self._n), self._ctx, self._f(e), self._f(r), self._f(u)
-        )
+        self._fn("step_batch")(ctypes.c_int(self._n), self._ctx, self._f(e), self._f(r), self._f(u))
         return u
 
     def rollout(self, err: np.ndarray, rates: np.ndarray) -> np.ndarray:

@@ -143,9 +143,9 @@ def test_two_prefixed_headers_link_into_one_program(ckpt_sas, ckpt_bare, tmp_pat
     two controllers compile side by side (C99 and C++); each still gives its reference's
     throttles through its own names."""
     a = export(load_spec(ckpt_sas), "c", tmp_path / "policy.h", c_prefix="rollctl")
-    b = export(load_spec(ckpt_bare), "c", tmp_path / "policy_b.h")  # the default prefix
+    export(load_spec(ckpt_bare), "c", tmp_path / "policy_b.h")  # the default prefix
     text = a.read_text()
-    code = text[text.index("#ifndef"):]
+    code = text[text.index("#ifndef") :]
     assert not re.search(r"\bquadrl_|\bQUADRL_", code), "a name kept the default prefix"
     assert "#ifndef ROLLCTL_POLICY_H" in code and "#define ROLLCTL_ANGLE_LIMIT_RAD" in code
     assert "static inline void rollctl_act(" in code

@@ -161,8 +161,16 @@ def test_a_bad_override_is_refused_before_torchrl_and_scipy_are_imported(
 
 @pytest.mark.parametrize(
     "override",
-    ["compile=2", "compile=1", "compile=0", "eval.enabled=-1", "progress=on", "compile='yes'",
-     "algo.dwc.is_weighted_advantage=1", "compile=1.0"],
+    [
+        "compile=2",
+        "compile=1",
+        "compile=0",
+        "eval.enabled=-1",
+        "progress=on",
+        "compile='yes'",
+        "algo.dwc.is_weighted_advantage=1",
+        "compile=1.0",
+    ],
 )
 def test_a_bool_key_takes_only_true_or_false(override, compose_cfg, tmp_path):
     key = override.split("=", 1)[0]
@@ -175,8 +183,18 @@ def test_a_bool_key_takes_only_true_or_false(override, compose_cfg, tmp_path):
 
 @pytest.mark.parametrize(
     "override",
-    ["compile=true", "compile=False", "compile='true'", "compile=true,false", "seed=1",
-     "optim.lr=1", "algo=ppo_dwc", "~progress", "+not_a_key=1", "compile=${progress}"],
+    [
+        "compile=true",
+        "compile=False",
+        "compile='true'",
+        "compile=true,false",
+        "seed=1",
+        "optim.lr=1",
+        "algo=ppo_dwc",
+        "~progress",
+        "+not_a_key=1",
+        "compile=${progress}",
+    ],
 )
 def test_true_false_sweeps_and_other_keys_pass_the_bool_check(override):
     check_override_types([override], TrainConfig)  # raises on a refusal

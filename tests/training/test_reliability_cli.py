@@ -189,7 +189,9 @@ def test_plotting_refuses_an_unwritable_output_before_reading_anything(tmp_path,
     assert not (tmp_path / "new").exists(), "the probe made the missing output dir"
 
 
-@pytest.mark.parametrize(("mode", "run", "sweep"), [("RUN", "", "s"), ("RUN", "  ", "s"), ("MULTIRUN", "r", "")])
+@pytest.mark.parametrize(
+    ("mode", "run", "sweep"), [("RUN", "", "s"), ("RUN", "  ", "s"), ("MULTIRUN", "r", "")]
+)
 def test_an_empty_output_dir_from_a_config_file_is_refused(mode, run, sweep):
     from types import SimpleNamespace
 
