@@ -12,6 +12,7 @@ from pathlib import Path
 from quadrl.config import TrainConfig
 from quadrl.config_docs import render, undocumented
 from quadrl.evaluation.config import EvalAppConfig
+from quadrl.export.config import ExportConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGE = ROOT / "docs" / "configuration.md"
@@ -21,7 +22,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--check", action="store_true", help="fail if the page is stale")
     args = parser.parse_args()
-    missing = undocumented(TrainConfig) + undocumented(EvalAppConfig)
+    missing = undocumented(TrainConfig) + undocumented(EvalAppConfig) + undocumented(ExportConfig)
     if missing:
         print(f"error: keys without a doc(help=...) in the schema: {missing}", file=sys.stderr)
         return 1

@@ -11,6 +11,7 @@ import pytest
 from quadrl.config import TrainConfig
 from quadrl.config_docs import SHARED_EVAL_SECTIONS, Composer, leaves, render, undocumented
 from quadrl.evaluation.config import EvalAppConfig
+from quadrl.export.config import ExportConfig
 from quadrl.schema import doc
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -22,7 +23,7 @@ def page() -> str:
     return PAGE.read_text()
 
 
-@pytest.mark.parametrize("schema", [TrainConfig, EvalAppConfig])
+@pytest.mark.parametrize("schema", [TrainConfig, EvalAppConfig, ExportConfig])
 def test_every_schema_key_has_a_meaning_and_a_source(schema):
     assert undocumented(schema) == []
     for leaf in leaves(schema):
@@ -61,6 +62,9 @@ def test_every_key_has_a_row_in_the_page(page):
         assert leaf.key in rows or shared, leaf.key
     # the shared eval sections are the training classes, documented in the training part
     assert {f.key for f in leaves(EvalAppConfig) if f.key.startswith("env.")} <= rows
+    export = page[page.index("## Export: `scripts/export.py`") :]
+    export_rows = set(re.findall(r"^\| `([a-z_.]+)` \|", export, flags=re.MULTILINE))
+    assert export_rows == {leaf.key for leaf in leaves(ExportConfig)}
 
 
 def test_committed_page_is_up_to_date(page):

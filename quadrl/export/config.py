@@ -20,24 +20,37 @@ class ExportConfig:
     """What ``scripts/export.py`` writes and how it checks it."""
 
     checkpoint: str | None = doc(
-        None, help="the training checkpoint: a checkpoint.pt or its run dir", valid="required"
+        None,
+        help="the training checkpoint: a checkpoint.pt or its run dir",
+        valid="required",
+        source="docs/spec.md",
     )
-    format: str = doc("c", help="export format", valid="torchscript | onnx | c")
+    format: str = doc(
+        "c", help="export format", valid="torchscript | onnx | c", source="docs/spec.md"
+    )
     out: str | None = doc(
-        None, help="file to write; null: policy.<pt|onnx|h> in the checkpoint's run dir"
+        None,
+        help="file to write; null: policy.<pt|onnx|h> in the checkpoint's run dir",
+        valid="a file path (not a directory, not the checkpoint)",
+        source="quadrl",
     )
     verify: bool = doc(
         True,
         help="run the export as its users will (torch.jit.load, onnxruntime, cc + ctypes) "
         "and compare it with the PyTorch controller; above 1e-5: exit 1, nothing written",
+        valid="bool",
+        source="quadrl",
     )
-    samples: int = doc(10_000, help="random physical inputs of the check", valid="int >= 1")
+    samples: int = doc(
+        10_000, help="random physical inputs of the check", valid="int >= 1", source="quadrl"
+    )
     c_prefix: str = doc(
         DEFAULT_PREFIX,
         help="format=c: the prefix of every name the header defines (quadrl_act, "
         "quadrl_context... and the QUADRL_ macros, in capitals), so that two exported "
         "controllers can be compiled into one program",
         valid="a C identifier starting with a letter; the default with other formats",
+        source="quadrl",
     )
 
     def __post_init__(self) -> None:
