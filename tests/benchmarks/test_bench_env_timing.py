@@ -36,3 +36,21 @@ def test_keep_freed_memory_runs_and_says_so():
     ).stdout
     assert "glibc malloc kept freed memory" in out
     assert "fused, training keys" in out
+
+
+@pytest.mark.parametrize(("plain", "says_beyond"), [(3.76e6, True), (9.6e6, False)])
+def test_goal_lines_judge_both_goals_and_say_when_the_plain_loop_is_below_5m(plain, says_beyond):
+    results = {
+        4096: {"fused, training keys": (5.2e6, 5.0e6), "SAS math, plain loop": (plain, plain)},
+        1024: {"fused, training keys": (9e6, 9e6), "SAS math, plain loop": (plain, plain)},
+    }
+    ratios = {4096: {"fused, training keys": 0.47}, 1024: {"fused, training keys": 0.9}}
+    lines = bench_env.goal_lines(results, ratios)
+    assert lines[0] == (
+        "Goal at 4096 envs, fused, training keys: 5.20 M/s (met >= 5 M/s), 0.47x the plain "
+        "loop (missed >= 0.5x)."
+    )
+    beyond = [line for line in lines if line.startswith("The plain loop itself")]
+    assert len(lines) == 1 + len(beyond) and len(beyond) == int(says_beyond)
+    if says_beyond:
+        assert "3.76 M/s" in beyond[0]
