@@ -1131,6 +1131,20 @@ def check_keys(cfg: DictConfig, schema: type) -> None:
 _BOOL_SPELLINGS = ("true", "false")
 
 
+def parse_overrides(overrides: list[str]) -> list[Any]:
+    """Hydra's parse of command-line overrides (``Override`` objects).
+
+    Raises:
+        ConfigError: an override the grammar rejects (its message on one line).
+    """
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    try:
+        return OverridesParser.create().parse_overrides(list(overrides))
+    except Exception as err:  # the grammar's messages span lines
+        raise ConfigError(" ".join(str(err).split())) from None
+
+
 def check_override_types(overrides: list[str] | None, schema: type) -> None:
     """Refuse an override that OmegaConf would coerce into a bool key of ``schema``.
 
@@ -1145,25 +1159,19 @@ def check_override_types(overrides: list[str] | None, schema: type) -> None:
     """
     if not overrides:
         return
-    from hydra.core.override_parser.overrides_parser import OverridesParser
     from omegaconf.nodes import BooleanNode
 
-    try:
-        parsed = OverridesParser.create().parse_overrides(list(overrides))
-    except Exception as err:  # the grammar's messages span lines
-        raise ConfigError(" ".join(str(err).split())) from None
     ref = OmegaConf.structured(schema)
-    for o in parsed:
+    for o in parse_overrides(overrides):
         if o.is_delete() or o.is_sweep_override() or o.package is not None:
             continue
         node: Any = ref
         for part in o.key_or_group.split("."):
-            if not isinstance(node, DictConfig):
-                node = None
-                break
-            node = node._get_node(part, validate_access=False)
-            if node is None:
-                break
+            node = (
+                node._get_node(part, validate_access=False)
+                if isinstance(node, DictConfig)
+                else None
+            )
         if not isinstance(node, BooleanNode):
             continue  # a group, an unknown key (check_keys names it) or another type
         value = o.value()

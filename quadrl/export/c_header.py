@@ -32,15 +32,14 @@ DEFAULT_PREFIX = "quadrl"
 _PREFIX = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
 
 
-def check_prefix(prefix: object) -> str:
-    """``prefix`` if it can start every C name of the header: a letter, then letters,
-    digits or ``_`` (no leading ``_``: such names are reserved in C); raises ValueError."""
+def check_prefix(prefix: object) -> None:
+    """Raise ValueError unless ``prefix`` can start every C name of the header: a letter,
+    then letters, digits or ``_`` (no leading ``_``: such names are reserved in C)."""
     if not isinstance(prefix, str) or not _PREFIX.fullmatch(prefix):
         raise ValueError(
             f"c_prefix={prefix!r} is invalid: expected a C identifier starting with a "
             "letter (letters, digits, _)"
         )
-    return prefix
 
 
 def _comment(text: str) -> str:
@@ -293,8 +292,8 @@ def write_c_header(spec: ControllerSpec, path: str | Path, prefix: str = DEFAULT
     """Write :func:`header_text` to ``path``, its include guard ``<PREFIX>_<NAME>_H`` from
     the prefix and the file name (a valid macro whatever the name starts with, and not a
     project's own ``POLICY_H``)."""
-    check_prefix(prefix)
     path = Path(path)
+    text = header_text(spec, guard=f"{prefix}_{path.stem}_H", prefix=prefix)  # checks prefix
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(header_text(spec, guard=f"{prefix}_{path.stem}_H", prefix=prefix))
+    path.write_text(text)
     return path

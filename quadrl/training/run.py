@@ -18,17 +18,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import DictConfig, OmegaConf
 
 from quadrl.checkpoint import load_checkpoint, resolve_checkpoint
-from quadrl.cli import one_line
 from quadrl.config import (
     TrainConfig,
     check_keys,
     check_override_types,
     flat_value,
     over_schema,
+    parse_overrides,
     to_train_config,
 )
 from quadrl.errors import ConfigError, RunDirError
@@ -87,11 +86,7 @@ def override_keys(overrides: list[str] | None) -> list[str]:
     """The config keys (or group names) a list of Hydra overrides sets, ``hydra.*`` left out."""
     if not overrides:
         return []
-    try:
-        parsed = OverridesParser.create().parse_overrides(list(overrides))
-    except Exception as err:  # the grammar's messages span lines
-        raise ConfigError(one_line(err)) from None
-    keys = [o.key_or_group for o in parsed]
+    keys = [o.key_or_group for o in parse_overrides(overrides)]
     return [k for k in keys if k != "hydra" and not k.startswith(("hydra.", "hydra/"))]
 
 
