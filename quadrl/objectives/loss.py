@@ -204,8 +204,12 @@ class DimensionWiseClipPPOLoss(LeanPathMixin, ClipPPOLoss):
     def update_alpha_is(self, mean_j_is: float) -> float:
         """Apply Eq. (12) once, from the iteration's mean ``J_IS``; returns the new ``alpha_IS``.
 
-        Call it from the trainer after each iteration's epochs, never per minibatch.
+        Call it from the trainer after each iteration's epochs, never per minibatch. Without
+        the ``J_IS`` loss (``is_loss=False``) the weight has no role and stays where it is,
+        so the logged ``alpha_is`` does not suggest an adaptation that acts on nothing.
         """
+        if not self.is_loss:
+            return float(self.alpha_is)
         alpha = dwc.updated_alpha_is(
             float(self.alpha_is),
             float(mean_j_is),

@@ -106,6 +106,14 @@ def test_is_loss_off_gives_no_loss_is(loc_actor, batch_with_ratios):
     torch.testing.assert_close(out["J_IS"], torch.tensor(J_IS))
 
 
+def test_alpha_is_adapts_only_while_the_is_loss_is_on(loc_actor):
+    # Eq. 12 doubles alpha above 2 J_target; without J_IS in the loss it must stay put
+    actor = loc_actor(2)
+    on, off = _loss(actor, alpha_is_init=1.0), _loss(actor, alpha_is_init=1.0, is_loss=False)
+    assert on.update_alpha_is(0.01) == 2.0 and float(on.alpha_is) == 2.0
+    assert off.update_alpha_is(0.01) == 1.0 and float(off.alpha_is) == 1.0
+
+
 def test_alpha_is_doubles_halves_and_holds_per_eq_12():
     bounds = (2.0**-10, 64.0)
     # J_target = 0.001, k = 2: double above 0.002, halve below 0.0005, else keep
