@@ -121,7 +121,10 @@ class PIDController(TensorDictModuleBase):
     ``"action"``: ``clip(mix(tau, T), 0, 1)``, shape ``(*B, 4)``. The integral of the error,
     one per env and axis (shape ``(*B, 3)``, rad s), is held between calls and reset to 0
     for every env whose ``"step_count"`` is 0, so ``env.rollout(..., policy=pid)`` and a
-    collector with auto-resets start each episode with an empty integrator. A change of
+    collector with auto-resets start each episode with an empty integrator. An env built
+    with ``stagger_start=True`` starts the episodes of a full reset at step counts above 0,
+    which this module cannot tell from the middle of an episode: call :meth:`reset` after
+    such a reset (the evaluation builds its envs unstaggered). A change of
     batch shape, device or dtype between calls re-initialises it to 0. Call the module once
     per env step, in time order: each element of the batch is an independent controller, so
     a stored ``(T, N)`` trajectory passed at once is not replayed in time.

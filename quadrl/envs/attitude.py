@@ -96,7 +96,8 @@ class QuadrotorAttitudeEnv(EnvBase):
         stagger_start: at a full reset (no ``"_reset"`` mask: the first one of a collector),
             start each env's step count uniformly in ``[0, max_steps)``, so that the first
             episodes truncate at spread-out steps and later episode ends stay spread
-            (partial resets start at 0 as usual).
+            (partial resets start at 0 as usual). A policy that detects episode starts by
+            a step count of 0 (``PIDController``) does not see those first starts.
         info_keys: write the entries the step never reads back into every step and reset
             (the default): ``"arm_length"`` (the episode's arm length, constant between
             resets), ``"applied_action"`` (the throttle applied over the step) and, with a
