@@ -190,20 +190,28 @@ class AttitudeVectorEnv(VectorEnv):
             nxt = out.get("next")
             self._td = step_mdp(out, keep_other=True)
             shown = nxt
-        else:
+        elif skip is None:
             out, root = self.torch_env.step_and_maybe_reset(td_in)
             nxt = out.get("next")
-            if mode == AutoresetMode.SAME_STEP:
-                shown, self._td = root, root
-            else:
-                shown, self._td = nxt, root
-                if skip is not None:  # envs that ended last step show their reset state
-                    for get, before in kept:
-                        get()[skip] = before[skip]
-                    state = td_in.select(*root.keys())
-                    self._td = state.where(skip, root)
-                    shown_keys = (keys.OBSERVATION, *INFO_KEYS)
-                    shown = state.select(*shown_keys).where(skip, nxt.select(*shown_keys))
+            shown, self._td = (root, root) if mode == AutoresetMode.SAME_STEP else (nxt, root)
+        else:  # NEXT_STEP with ignored envs: step_and_maybe_reset's three parts, so that
+            # an ignored step that ends too (a one-step episode, a start at the envelope's
+            # edge) does not reset its env again: that would redraw a randomised airframe
+            # under the state of the first reset restored below
+            out = self.torch_env.step(td_in)
+            nxt = out.get("next")
+            root = self.torch_env._step_mdp(out)  # TorchRL's cached step_mdp of this env
+            going = ~skip.unsqueeze(-1)
+            for key in self.torch_env.done_keys:
+                root.set(key, root.get(key) & going)
+            root = self.torch_env.maybe_reset(root)
+            # envs that ended last step show their reset state
+            for get, before in kept:
+                get()[skip] = before[skip]
+            state = td_in.select(*root.keys())
+            self._td = state.where(skip, root)
+            shown_keys = (keys.OBSERVATION, *INFO_KEYS)
+            shown = state.select(*shown_keys).where(skip, nxt.select(*shown_keys))
         reward = nxt.get("reward").squeeze(-1).to(torch.float64).cpu().numpy()
         terminated = nxt.get("terminated").squeeze(-1).cpu().numpy()
         truncated = nxt.get("truncated").squeeze(-1).cpu().numpy()

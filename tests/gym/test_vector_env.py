@@ -241,3 +241,29 @@ def test_next_step_keeps_the_frame_history_of_the_fresh_episode(extra):
         assert tr2.all()
         o3, r3, *_ = nxt.step(a)  # the ignored step: the reset observation
         np.testing.assert_array_equal(o3, o1)
+
+
+def test_next_step_ignored_step_that_ends_does_not_reset_the_env_again():
+    # One-step episodes: every step ends, so the ignored step after an end ends as well.
+    # That step's env must not be reset a second time: the redraw put another randomised
+    # arm length (the physics' own) under the state of the reset shown.
+    from quadrl.envs.attitude import QuadrotorParams
+
+    n = 8
+    env = AttitudeVectorEnv(
+        n,
+        autoreset_mode="NextStep",
+        episode_length_s=QuadrotorParams().dt,
+        randomize_arm_length=[0.2, 1.0],
+    )
+    env.reset(seed=0)
+    base = env.torch_env.base_env
+    action = np.full((n, 4), 0.5, np.float32)
+    for t in range(6):
+        _, _, terminated, truncated, _ = env.step(action)
+        if t % 2 == 0:  # the ending step: every env truncates
+            assert truncated.all()
+            continue
+        assert not (terminated | truncated).any()  # the ignored step
+        shown = env._td.get(keys.ARM_LENGTH).squeeze(-1)
+        torch.testing.assert_close(shown, base.arm_length.to(shown.dtype))
