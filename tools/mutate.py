@@ -792,6 +792,30 @@ MUTANTS: tuple[Mutant, ...] = (
         ("tests/training/test_config.py",),
         "a sweep's job or a resumed run takes compile=2 as true",
     ),
+    Mutant(
+        "loss-layout-one-way",
+        "quadrl/objectives/lean.py",
+        "                for old, new in ((a, b), (b, a)):",
+        "                for old, new in ((a, b),):",
+        ("tests/objectives/test_lean_path.py",),
+        "a functional loss cannot load a checkpoint of the plain layout",
+    ),
+    Mutant(
+        "alpha-is-adapts-without-is-loss",
+        "quadrl/objectives/loss.py",
+        "        if not self.is_loss:\n            return float(self.alpha_is)\n",
+        "",
+        ("tests/objectives/test_dwc_values.py",),
+        "Eq. 12 moves alpha_IS although J_IS is not in the loss",
+    ),
+    Mutant(
+        "gym-next-step-resets-twice",
+        "quadrl/gym/vector.py",
+        "                root.set(key, root.get(key) & going)",
+        "                root.set(key, root.get(key))",
+        ("tests/gym/test_vector_env.py",),
+        "an ignored NextStep step that ends resets its env again (new airframe, old state)",
+    ),
 )
 
 

@@ -64,6 +64,31 @@ def _plain_critic(critic: Any) -> nn.Module | None:
     return module if isinstance(module, nn.Module) else None
 
 
+_LAYOUTS = (
+    ("actor_network_params.", "actor_network."),
+    ("critic_network_params.", "critic_network."),
+)
+
+
+def matching_layout(state_dict: Any, own: Any) -> Any:
+    """``state_dict`` with each key that is not among ``own`` but names the same entry in
+    the other layout of :data:`_LAYOUTS` (functional ``*_network_params.`` against plain
+    ``*_network.``) renamed to it; other keys (and the order) as they are."""
+    own = set(own)
+    out = type(state_dict)()
+    for key, value in state_dict.items():
+        if key not in own:
+            for a, b in _LAYOUTS:
+                for old, new in ((a, b), (b, a)):
+                    if key.startswith(old) and new + key[len(old) :] in own:
+                        key = new + key[len(old) :]
+                        break
+        out[key] = value
+    if hasattr(state_dict, "_metadata"):
+        out._metadata = state_dict._metadata
+    return out
+
+
 class LeanPathMixin:
     """Mix in before a ``PPOLoss`` subclass (``class L(LeanPathMixin, ClipPPOLoss)``).
 
@@ -175,6 +200,17 @@ class LeanPathMixin:
         if self._has_critic:  # type: ignore[attr-defined]
             loss_value = self.critic_coeff * loss_value  # type: ignore[attr-defined]
         return loss_value, clip_fraction, explained_variance
+
+    # ---- checkpoints of either layout
+    def load_state_dict(self, state_dict: Any, strict: bool = True, assign: bool = False):
+        """``nn.Module.load_state_dict``, also from the other layout of the networks' keys:
+        a functional loss (TorchRL's default) stores them as ``actor_network_params.*`` /
+        ``critic_network_params.*``, one built with ``functional=False`` (quadrl's training
+        losses since issue 8, :func:`quadrl.training.factory.make_loss`) as
+        ``actor_network.*`` / ``critic_network.*``, the same tensors in the same order. A
+        checkpoint written before that change resumes unchanged."""
+        renamed = matching_layout(state_dict, self.state_dict().keys())  # type: ignore[attr-defined]
+        return super().load_state_dict(renamed, strict, assign)  # type: ignore[misc]
 
 
 class LeanClipPPOLoss(LeanPathMixin, ClipPPOLoss):

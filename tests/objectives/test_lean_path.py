@@ -208,3 +208,46 @@ def test_contiguous_scale_gives_the_expanded_scale_numbers(kind, monkeypatch):
         assert torch.equal(old[k], new[k]), k
     for g_old, g_new in zip(old_grads, new_grads, strict=True):
         assert torch.equal(g_old.view(torch.int32), g_new.view(torch.int32))
+
+
+@pytest.mark.parametrize("kind", ["clip", "dwc"])
+def test_plain_and_functional_losses_give_the_same_losses_and_gradients(kind):
+    # make_loss builds the losses with functional=False (no parameter swap per call)
+    torch.manual_seed(0)
+    actor, critic = build_actor(SPEC), build_critic()
+    td = _batch(actor)
+    common = {"clip_epsilon": 0.2, "entropy_coeff": 0.01, "critic_coeff": 0.5}
+    cls = LeanClipPPOLoss if kind == "clip" else DimensionWiseClipPPOLoss
+    functional = cls(actor, critic, **common)
+    plain = cls(actor, critic, functional=False, **common)
+    assert functional.functional and not plain.functional
+    a, a_grads = _losses_and_grads(functional, td, lean=True)
+    b, b_grads = _losses_and_grads(plain, td, lean=True)
+    for k in a.keys():  # noqa: SIM118
+        assert torch.equal(a[k], b[k]), k
+    assert len(a_grads) == len(b_grads)
+    for g_a, g_b in zip(a_grads, b_grads, strict=True):
+        assert torch.equal(g_a, g_b)
+
+
+@pytest.mark.parametrize("kind", ["clip", "dwc"])
+def test_a_loss_loads_the_state_dict_of_either_layout(kind):
+    cls = LeanClipPPOLoss if kind == "clip" else DimensionWiseClipPPOLoss
+
+    def loss(functional: bool, seed: int):
+        torch.manual_seed(seed)
+        return cls(build_actor(SPEC), build_critic(), clip_epsilon=0.2, functional=functional)
+
+    for src_functional in (True, False):
+        src, dst = loss(src_functional, 1), loss(not src_functional, 2)
+        state = src.state_dict()
+        prefix = "actor_network_params." if src_functional else "actor_network."
+        assert any(k.startswith(prefix) for k in state)
+        pairs = list(zip(src.parameters(), dst.parameters(), strict=True))
+        assert not all(torch.equal(p, q) for p, q in pairs)
+        dst.load_state_dict(state)
+        for p, q in pairs:
+            assert torch.equal(p, q)
+        state["actor_network.not_a_key"] = torch.zeros(1)  # anything else is still refused
+        with pytest.raises(RuntimeError, match="not_a_key"):
+            dst.load_state_dict(state)

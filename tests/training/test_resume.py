@@ -225,6 +225,30 @@ def test_a_format_1_checkpoint_resumes_as_before(compose_cfg, tmp_path):
     assert_same_run(tmp_path / "full", tmp_path / "part")
 
 
+def test_a_checkpoint_of_a_functional_loss_resumes_as_before(compose_cfg, tmp_path):
+    # the losses trained functional (TorchRL's default) before issue 8's last update-path
+    # change: the loss entry names the networks' parameters actor_network_params.* and
+    # critic_network_params.*; such a checkpoint resumes to the uninterrupted run
+    typed, container, _ = prepare(compose_cfg(*RESUME, "algo=ppo_dwc_pd"))
+    train(typed, tmp_path / "full", container)
+    train(typed, tmp_path / "part", container, max_iterations=3)
+    ckpt = tmp_path / "part" / "checkpoint.pt"
+    payload = torch.load(ckpt, weights_only=False)
+    old = {}
+    for key, value in payload["loss"].items():
+        for net in ("actor_network.", "critic_network."):
+            if key.startswith(net):
+                key = net[:-1] + "_params." + key[len(net) :]
+        old[key] = value
+    assert sum(k.startswith("critic_network_params.") for k in old) >= 2
+    payload["loss"] = old
+    torch.save(payload, ckpt)
+    resume = f"resume={tmp_path / 'part'}"
+    typed2, container2, run_dir = prepare(compose_cfg(*RESUME, "algo=ppo_dwc_pd", resume), [resume])
+    train(typed2, run_dir, container2)
+    assert_same_run(tmp_path / "full", tmp_path / "part")
+
+
 def test_the_episode_window_carries_episodes_from_before_the_resume(compose_cfg, tmp_path):
     # 1 s = 50-step episodes, 32 steps per iteration: the first episodes end in iteration
     # 2, the next ones in iteration 4, so iteration 3 (the first after a resume at 2) logs
