@@ -31,8 +31,8 @@ def make_loss(algo: AlgoConfig, actor, critic) -> LossModule:
         "normalize_advantage": algo.normalize_advantage,
         "clip_value": algo.clip_value,
         # the networks' own parameters, not a functional copy swapped into them at every
-        # call (the same tensors: the same training bit for bit; the update 1.05x faster
-        # at 4096-sample minibatches, docs/benchmarks.md)
+        # call (the same tensors: the same training bit for bit; the update 3-7 % faster,
+        # docs/benchmarks.md)
         "functional": False,
     }
     if algo.loss == "clip":
