@@ -203,50 +203,54 @@ def test_batch_reuse_resumes_to_the_uninterrupted_run(compose_cfg, tmp_path):
     assert_same_run(tmp_path / "full", tmp_path / "part")
 
 
-def test_a_format_1_checkpoint_resumes_as_before(compose_cfg, tmp_path):
-    # the layout before TrainState: env state as env_params / env_rng, the episode window
-    # as a tuple, no "format" entry; resuming from it gives the uninterrupted run
-    typed, container, _ = prepare(compose_cfg(*RESUME, "algo=ppo"))
+def resume_from_rewritten(compose_cfg, tmp_path: Path, algo: str, rewrite) -> Path:
+    """Train ``full`` (6 iterations) and ``part`` (3), pass part's checkpoint payload
+    through ``rewrite`` (an older layout), resume part from it, and compare it with full;
+    returns part's checkpoint path."""
+    typed, container, _ = prepare(compose_cfg(*RESUME, f"algo={algo}"))
     train(typed, tmp_path / "full", container)
     train(typed, tmp_path / "part", container, max_iterations=3)
     ckpt = tmp_path / "part" / "checkpoint.pt"
-    payload = torch.load(ckpt, weights_only=False)
-    env = payload.pop("env")
-    payload["env_params"], payload["env_rng"] = env["params"], env["generator"]
-    episodes = payload["episodes"]
-    payload["episodes"] = (episodes["returns"], episodes["lengths"], episodes["crashed"])
-    for key in ("format", "reuse"):
-        del payload[key]
-    torch.save(payload, ckpt)
+    torch.save(rewrite(torch.load(ckpt, weights_only=False)), ckpt)
     resume = f"resume={tmp_path / 'part'}"
-    typed2, container2, run_dir = prepare(compose_cfg(*RESUME, "algo=ppo", resume), [resume])
+    typed2, container2, run_dir = prepare(compose_cfg(*RESUME, f"algo={algo}", resume), [resume])
     train(typed2, run_dir, container2)
-    assert load_checkpoint(ckpt)["format"] == 2  # rewritten in the current layout
     assert_same_run(tmp_path / "full", tmp_path / "part")
+    return ckpt
+
+
+def test_a_format_1_checkpoint_resumes_as_before(compose_cfg, tmp_path):
+    # the layout before TrainState: env state as env_params / env_rng, the episode window
+    # as a tuple, no "format" entry; resuming from it gives the uninterrupted run
+    def format_1(payload):
+        env = payload.pop("env")
+        payload["env_params"], payload["env_rng"] = env["params"], env["generator"]
+        episodes = payload["episodes"]
+        payload["episodes"] = (episodes["returns"], episodes["lengths"], episodes["crashed"])
+        for key in ("format", "reuse"):
+            del payload[key]
+        return payload
+
+    ckpt = resume_from_rewritten(compose_cfg, tmp_path, "ppo", format_1)
+    assert load_checkpoint(ckpt)["format"] == 2  # rewritten in the current layout
 
 
 def test_a_checkpoint_of_a_functional_loss_resumes_as_before(compose_cfg, tmp_path):
     # the losses trained functional (TorchRL's default) before issue 8's last update-path
     # change: the loss entry names the networks' parameters actor_network_params.* and
     # critic_network_params.*; such a checkpoint resumes to the uninterrupted run
-    typed, container, _ = prepare(compose_cfg(*RESUME, "algo=ppo_dwc_pd"))
-    train(typed, tmp_path / "full", container)
-    train(typed, tmp_path / "part", container, max_iterations=3)
-    ckpt = tmp_path / "part" / "checkpoint.pt"
-    payload = torch.load(ckpt, weights_only=False)
-    old = {}
-    for key, value in payload["loss"].items():
-        for net in ("actor_network.", "critic_network."):
-            if key.startswith(net):
-                key = net[:-1] + "_params." + key[len(net) :]
-        old[key] = value
-    assert sum(k.startswith("critic_network_params.") for k in old) >= 2
-    payload["loss"] = old
-    torch.save(payload, ckpt)
-    resume = f"resume={tmp_path / 'part'}"
-    typed2, container2, run_dir = prepare(compose_cfg(*RESUME, "algo=ppo_dwc_pd", resume), [resume])
-    train(typed2, run_dir, container2)
-    assert_same_run(tmp_path / "full", tmp_path / "part")
+    def functional(payload):
+        old = {}
+        for key, value in payload["loss"].items():
+            for net in ("actor_network.", "critic_network."):
+                if key.startswith(net):
+                    key = net[:-1] + "_params." + key[len(net) :]
+            old[key] = value
+        assert sum(k.startswith("critic_network_params.") for k in old) >= 2
+        payload["loss"] = old
+        return payload
+
+    resume_from_rewritten(compose_cfg, tmp_path, "ppo_dwc_pd", functional)
 
 
 def test_the_episode_window_carries_episodes_from_before_the_resume(compose_cfg, tmp_path):
