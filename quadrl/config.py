@@ -20,6 +20,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from quadrl import bounds
+from quadrl.cli import one_line
 from quadrl.dynamics.nonideal import NonidealParams, check_value
 from quadrl.dynamics.params import ANGLE_LIMIT_DEG, RATE_LIMIT_DEG, QuadrotorParams
 from quadrl.dynamics.randomization import parse_distribution
@@ -1142,7 +1143,7 @@ def parse_overrides(overrides: list[str]) -> list[Any]:
     try:
         return OverridesParser.create().parse_overrides(list(overrides))
     except Exception as err:  # the grammar's messages span lines
-        raise ConfigError(" ".join(str(err).split())) from None
+        raise ConfigError(one_line(err)) from None
 
 
 def check_override_types(overrides: list[str] | None, schema: type) -> None:

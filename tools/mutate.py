@@ -795,8 +795,8 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         "loss-layout-one-way",
         "quadrl/objectives/lean.py",
-        "                for old, new in ((a, b), (b, a)):",
-        "                for old, new in ((a, b),):",
+        "_LAYOUTS |= {plain: functional for functional, plain in _LAYOUTS.items()}\n",
+        "",
         ("tests/objectives/test_lean_path.py",),
         "a functional loss cannot load a checkpoint of the plain layout",
     ),

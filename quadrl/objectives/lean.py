@@ -64,10 +64,12 @@ def _plain_critic(critic: Any) -> nn.Module | None:
     return module if isinstance(module, nn.Module) else None
 
 
-_LAYOUTS = (
-    ("actor_network_params.", "actor_network."),
-    ("critic_network_params.", "critic_network."),
-)
+_LAYOUTS = {
+    "actor_network_params.": "actor_network.",
+    "critic_network_params.": "critic_network.",
+}
+_LAYOUTS |= {plain: functional for functional, plain in _LAYOUTS.items()}
+"""Each prefix of the networks' keys in one layout (functional, plain) and in the other."""
 
 
 def matching_layout(state_dict: Any, own: Any) -> Any:
@@ -78,11 +80,10 @@ def matching_layout(state_dict: Any, own: Any) -> Any:
     out = type(state_dict)()
     for key, value in state_dict.items():
         if key not in own:
-            for a, b in _LAYOUTS:
-                for old, new in ((a, b), (b, a)):
-                    if key.startswith(old) and new + key[len(old) :] in own:
-                        key = new + key[len(old) :]
-                        break
+            for old, new in _LAYOUTS.items():
+                if key.startswith(old) and new + key[len(old) :] in own:
+                    key = new + key[len(old) :]
+                    break
         out[key] = value
     if hasattr(state_dict, "_metadata"):
         out._metadata = state_dict._metadata
