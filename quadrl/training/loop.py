@@ -370,7 +370,8 @@ def ppo_epochs(
     for _ in range(cfg.algo.num_epochs):
         for _ in range(cfg.algo.num_minibatches):
             out = forward(sample())
-            loss = sum(v for k, v in out.items() if k.startswith("loss_"))
+            terms = [v for k, v in out.items() if k.startswith("loss_")]
+            loss = sum(terms[1:], terms[0])
             optim.zero_grad(set_to_none=True)
             loss.backward()
             grad_norm = torch.nn.utils.clip_grad_norm_(  # the norm before clipping

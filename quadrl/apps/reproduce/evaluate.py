@@ -174,7 +174,9 @@ def combine_seeds(spec: StudySpec, runs: list[RunRecord]) -> None:
             if not parts:
                 continue
             combined = dict(parts[0][1])
-            records = [dict(rec, seed=seed) for seed, s in parts for rec in s["runs"]]
+            records: list[dict[str, Any]] = [
+                dict(rec, seed=seed) for seed, s in parts for rec in s["runs"]
+            ]
             for i, rec in enumerate(records):
                 rec["run"] = i
             combined.update(runs=records, num_runs=len(records), seeds=[s for s, _ in parts])
