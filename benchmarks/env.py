@@ -38,6 +38,7 @@ from torchrl.envs import TransformedEnv
 from torchrl.envs.utils import step_mdp
 
 from benchmarks.doc import publish
+from benchmarks.rounds import rotated
 from quadrl import keys
 from quadrl.controllers.laws import pd_gain_matrix
 from quadrl.dynamics import integrate
@@ -84,8 +85,7 @@ def interleaved(
     names = list(runners)
     seconds: dict[str, list[float]] = {name: [] for name in names}
     for r in range(repeats):
-        k = r % len(names)
-        for name in names[k:] + names[:k]:
+        for name in rotated(names, r):
             seconds[name].append(time_once(runners[name]))
     return seconds, first
 

@@ -17,7 +17,10 @@
    variant via ``algo=X``, or a peer via ``peer=plain|sb3``).
 
 Runs are interleaved (seeds outer, configurations inner) because other processes share
-the machine: load drift then hits every configuration alike. Timings stay noisy.
+the machine: load drift then hits every configuration alike. The configurations' order
+rotates from seed to seed, and each runs one untimed iteration before the first seed
+(``--no-warmup`` skips it), so that no configuration always runs first in the process or
+after the same other one. Timings stay noisy.
 
 Usage:
     python scripts/bench_train.py --quick                     # smoke test, ~2 min
@@ -31,6 +34,7 @@ import argparse
 import datetime
 import statistics
 import sys
+import time
 from collections import defaultdict
 from collections.abc import Callable, Sequence
 from functools import partial
@@ -39,6 +43,7 @@ from typing import Any
 from benchmarks.doc import publish
 from benchmarks.peers.vec_env import check_against_quadrl
 from benchmarks.profiling import profile_iterations
+from benchmarks.rounds import rotated
 from benchmarks.runs import SCHEDULE, compose_cfg, run_peer, run_quadrl
 from benchmarks.threshold import (
     ARM_LENGTHS,
@@ -128,6 +133,12 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         help="seeds for the SAS variants (default: --seeds); they run to the cap",
     )
     ap.add_argument("--extra", nargs="*", default=[], help="overrides for every quadrl run")
+    ap.add_argument(
+        "--no-warmup",
+        dest="warmup",
+        action="store_false",
+        help="skip the untimed first iteration of every threshold configuration",
+    )
     ap.add_argument("--verbose", action="store_true", help="print every evaluation")
     ap.add_argument("--write", default=None, help="write the markdown section into this file")
     return ap.parse_args(argv)
@@ -211,6 +222,20 @@ def threshold_jobs(
     return jobs
 
 
+def warm_up(jobs: list[tuple[str, Runner]]) -> None:
+    """One untimed iteration (and evaluation) of every job before the timed runs.
+
+    The first run in the process otherwise pays its one-time costs (lazy imports and
+    initialisation, the allocator growing the heap, the evaluator's first envs), and it
+    would always be the same configuration's seed 0. Every run seeds itself, so this
+    changes no result.
+    """
+    for label, runner in jobs:
+        t = time.perf_counter()
+        runner(seed=0, cap=1)  # the cap check after the first iteration stops it
+        print(f"warm-up {label}: {time.perf_counter() - t:.1f} s (not timed)")
+
+
 def summarise(runs: list[dict[str, Any]]) -> dict[str, Any]:
     hits = [r["hit"] for r in runs if r["hit"]]
     return {
@@ -280,8 +305,10 @@ def threshold_section(args: argparse.Namespace, seeds: int, cap: int, schedule: 
     jobs = threshold_jobs(args, pd, cap, schedule)
     results: dict[str, list[dict[str, Any]]] = defaultdict(list)
     sas_seeds = seeds if args.sas_seeds is None else min(args.sas_seeds, seeds)
+    if args.warmup:
+        warm_up(jobs)
     for seed in range(seeds):  # seeds outer: load drift hits every configuration alike
-        for label, runner in jobs:
+        for label, runner in rotated(jobs, seed):  # no configuration always runs first
             if label.split()[0].endswith("_pd") and seed >= sas_seeds:
                 continue
             r = runner(seed=seed)
@@ -306,7 +333,14 @@ def threshold_section(args: argparse.Namespace, seeds: int, cap: int, schedule: 
         f"Deterministic evaluation (the actor's mean) every {args.every} iterations from the "
         "training callback; its time is excluded from the wall-clock and shown per run "
         f"(eval s/run). Learning-rate decay over {schedule / 1e6:g} M frames "
-        "(`collector.total_frames`) whatever the cap. Wall-clock includes set-up. Medians "
+        "(`collector.total_frames`) whatever the cap. Wall-clock includes set-up. "
+        + (
+            "Every configuration ran one untimed iteration first, and their order rotates "
+            "from seed to seed. "
+            if args.warmup
+            else "No warm-up (`--no-warmup`); the order rotates from seed to seed. "
+        )
+        + "Medians "
         f"over the seeds that reached the threshold; seeds 0..{seeds - 1}; torch threads "
         f"{args.threads}. frames/s: frames over wall-clock without evaluation, up to the hit "
         "or the cap (median over seeds).",

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-COPY = ("quadrl", "tests", "conf", "scripts", "pyproject.toml")
+COPY = ("quadrl", "tests", "conf", "scripts", "benchmarks", "pyproject.toml")
 
 
 @dataclass(frozen=True)
@@ -815,6 +815,14 @@ MUTANTS: tuple[Mutant, ...] = (
         "                root.set(key, root.get(key))",
         ("tests/gym/test_vector_env.py",),
         "an ignored NextStep step that ends resets its env again (new airframe, old state)",
+    ),
+    Mutant(
+        "bench-order-fixed",
+        "benchmarks/train.py",
+        "rotated(jobs, seed)",
+        "rotated(jobs, 0)",
+        ("tests/benchmarks/test_bench_train_order.py",),
+        "the threshold benchmark runs its configurations in the same order for every seed",
     ),
 )
 

@@ -45,7 +45,10 @@ def test_bench_train_with_peers_runs_through_its_entry_point(tmp_path):
     out = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=900)
     assert out.returncode == 0, out.stderr[-3000:]
     assert "peer env: rewards, terminations, truncations and observations match" in out.stdout
+    for label in ("ppo", "ppo_pd", "peer: plain-torch PPO"):  # untimed, before the seeds
+        assert f"warm-up {label}: " in out.stdout
     text = page.read_text()
+    assert "Every configuration ran one untimed iteration first" in text
     for row in ("| ppo | 0/1 |", "| ppo_pd | 0/1 |", "| peer: plain-torch PPO | 0/1 |"):
         assert row in text
     assert "PD-III alone: MAE 0.00/0.00/0.00 deg" in text
