@@ -252,6 +252,49 @@ def summarise(runs: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+def goal_lines(rows: dict[str, dict[str, Any]]) -> list[str]:
+    """Issue 8's training goals, judged from one run's threshold rows (:func:`summarise`).
+
+    For ``ppo`` at the defaults and at every sweep setting that a peer ran too: the median
+    wall-clock to the threshold must be at most the best peer's (a configuration that
+    reached it on no seed has no time: it misses, or loses to any peer that reached it).
+    At the defaults also: the end-to-end frames/s at least plain torch's.
+    """
+    lines = []
+    short = {PLAIN: "plain torch", SB3: "SB3"}
+    for label, row in rows.items():
+        if label.split()[0] != "ppo":
+            continue
+        rest = label[len("ppo") :].strip()
+        peers = {n: rows[key] for n in (PLAIN, SB3) if (key := f"{n} {rest}".strip()) in rows}
+        if not peers:
+            continue
+        where = f"`ppo` at {f'`{rest}`' if rest else 'the defaults'}"
+        reached = {n: r["wall"] for n, r in peers.items() if r["wall"] is not None}
+        if row["wall"] is None:
+            verdict = "missed: quadrl reached the threshold on no seed"
+        elif not reached:
+            verdict = f"met: no peer reached the threshold ({row['wall']:.2f} s)"
+        else:
+            best = min(reached, key=lambda n: reached[n])
+            ratio = row["wall"] / reached[best]
+            each = ", ".join(f"{row['wall'] / w:.2f}x {short[n]}" for n, w in reached.items())
+            verdict = (
+                f"{row['wall']:.2f} s against the best peer's {reached[best]:.2f} s "
+                f"({short[best]}): {ratio:.2f}x, {'met' if ratio <= 1 else 'missed'} "
+                f"(<= 1.00x; {each})"
+            )
+        lines.append(f"Goal, time to threshold of {where}: {verdict}.")
+        if not rest and PLAIN in peers:
+            ratio = row["fps"] / peers[PLAIN]["fps"]
+            lines.append(
+                f"Goal, frames/s of {where}: {row['fps'] / 1e3:.1f} k against plain "
+                f"torch's {peers[PLAIN]['fps'] / 1e3:.1f} k: {ratio:.2f}x, "
+                f"{'met' if ratio >= 1 else 'missed'} (>= 1.00x)."
+            )
+    return lines
+
+
 def _each(values: list[Any], fmt: str) -> str:
     return ", ".join("miss" if v is None else format(v, fmt) for v in values)
 
@@ -347,6 +390,7 @@ def threshold_section(args: argparse.Namespace, seeds: int, cap: int, schedule: 
         "",
         *threshold_table(rows, cap),
         "",
+        *(f"{line}\n" for line in goal_lines(rows)),
     ]
 
 

@@ -824,6 +824,14 @@ MUTANTS: tuple[Mutant, ...] = (
         ("tests/benchmarks/test_bench_train_order.py",),
         "the threshold benchmark runs its configurations in the same order for every seed",
     ),
+    Mutant(
+        "bench-goal-worst-peer",
+        "benchmarks/train.py",
+        "best = min(reached, key=lambda n: reached[n])",
+        "best = max(reached, key=lambda n: reached[n])",
+        ("tests/benchmarks/test_bench_train_goals.py",),
+        "the time-to-threshold goal is judged against the slower peer, not the best one",
+    ),
 )
 
 

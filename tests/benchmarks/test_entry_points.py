@@ -49,6 +49,9 @@ def test_bench_train_with_peers_runs_through_its_entry_point(tmp_path):
         assert f"warm-up {label}: " in out.stdout
     text = page.read_text()
     assert "Every configuration ran one untimed iteration first" in text
+    # no run reached the threshold at this size: the goal lines say so
+    assert "Goal, time to threshold of `ppo` at the defaults: missed: quadrl reached" in text
+    assert "Goal, frames/s of `ppo` at the defaults:" in text
     for row in ("| ppo | 0/1 |", "| ppo_pd | 0/1 |", "| peer: plain-torch PPO | 0/1 |"):
         assert row in text
     assert "PD-III alone: MAE 0.00/0.00/0.00 deg" in text
