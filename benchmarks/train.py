@@ -361,6 +361,12 @@ def threshold_section(args: argparse.Namespace, seeds: int, cap: int, schedule: 
             )
             results[label].append(r)
     rows = {label: summarise(runs) for label, runs in results.items()}
+    order = (
+        "Every configuration ran one untimed iteration first, and their order rotates from "
+        "seed to seed."
+        if args.warmup
+        else "No warm-up (`--no-warmup`); the order rotates from seed to seed."
+    )
     return [
         "### Time to threshold",
         "",
@@ -376,15 +382,8 @@ def threshold_section(args: argparse.Namespace, seeds: int, cap: int, schedule: 
         f"Deterministic evaluation (the actor's mean) every {args.every} iterations from the "
         "training callback; its time is excluded from the wall-clock and shown per run "
         f"(eval s/run). Learning-rate decay over {schedule / 1e6:g} M frames "
-        "(`collector.total_frames`) whatever the cap. Wall-clock includes set-up. "
-        + (
-            "Every configuration ran one untimed iteration first, and their order rotates "
-            "from seed to seed. "
-            if args.warmup
-            else "No warm-up (`--no-warmup`); the order rotates from seed to seed. "
-        )
-        + "Medians "
-        f"over the seeds that reached the threshold; seeds 0..{seeds - 1}; torch threads "
+        f"(`collector.total_frames`) whatever the cap. Wall-clock includes set-up. {order} "
+        f"Medians over the seeds that reached the threshold; seeds 0..{seeds - 1}; torch threads "
         f"{args.threads}. frames/s: frames over wall-clock without evaluation, up to the hit "
         "or the cap (median over seeds).",
         "",
